@@ -1,0 +1,86 @@
+#!/usr/bin/env bash
+# One idempotent set-up step: Debian's ROS 1 packages, the venv with the pinned PyPI
+# dependencies, and the catkin build. Each part is skipped when its inputs are unchanged.
+set -euo pipefail
+
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${LFD_VENV:-$REPO/.venv}"
+STAMPS="$REPO/.setup-stamps"
+mkdir -p "$STAMPS"
+
+say() { printf '[setup] %s\n' "$*"; }
+
+APT_PACKAGES=(
+  # ROS 1 core, build tools and message generation
+  ros-core-dev ros-core-python-dev catkin ros-message-generation ros-message-runtime
+  python3-catkin-pkg python3-genmsg python3-genpy g++ cmake
+  # client library and command-line tools
+  python3-rospy rosbash python3-rosmaster python3-roslaunch python3-rosservice
+  python3-rostopic python3-rosmsg python3-rosnode python3-rosparam python3-rospkg
+  python3-actionlib python3-actionlib-msgs
+  # common message packages
+  python3-std-msgs python3-std-srvs python3-geometry-msgs python3-sensor-msgs
+  python3-shape-msgs python3-trajectory-msgs python3-visualization-msgs
+  libactionlib-msgs-dev libvisualization-msgs-dev
+  # transforms, kinematics, robot model
+  python3-tf2-ros python3-tf2-geometry-msgs libtf2-ros-dev python3-pykdl liburdfdom-tools
+  ros-robot-state-publisher
+  # visualisation and a virtual screen
+  rviz xvfb
+  # Python base: venv, numerics, YAML, plots; cffi/cairo keep `pip check` clean
+  python3-venv python3-dev python3-numpy python3-scipy python3-yaml python3-matplotlib
+  python3-cffi python3-cairo
+)
+
+missing_apt() {
+  local installed
+  installed="$(dpkg-query -W -f='${Package} ${db:Status-Abbrev}\n' "${APT_PACKAGES[@]}" 2>/dev/null \
+    | awk '$2 ~ /^ii/ {print $1}')"
+  local p
+  for p in "${APT_PACKAGES[@]}"; do
+    grep -qx "$p" <<<"$installed" || echo "$p"
+  done
+}
+
+as_root() {
+  if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi
+}
+
+# 1. Debian packages
+missing="$(missing_apt | tr '\n' ' ')"
+if [ -n "${missing// /}" ]; then
+  say "installing Debian packages: $missing"
+  export DEBIAN_FRONTEND=noninteractive
+  as_root apt-get update -qq
+  # shellcheck disable=SC2086
+  as_root apt-get install -y -qq --no-install-recommends $missing >/dev/null
+fi
+
+# 2. virtual environment over Debian's Python (rospy, PyKDL, numpy, scipy live there)
+if [ ! -x "$VENV/bin/python" ]; then
+  say "creating venv $VENV"
+  /usr/bin/python3 -m venv --system-site-packages "$VENV"
+fi
+req_sum="$(sha256sum "$REPO/requirements.txt" | cut -d' ' -f1)"
+if [ "$(cat "$STAMPS/requirements" 2>/dev/null)" != "$req_sum" ]; then
+  say "installing pinned PyPI packages"
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r "$REPO/requirements.txt" 2>&1 \
+    | { grep -v "^WARNING: Location .* is ignored" || true; }
+  echo "$req_sum" >"$STAMPS/requirements"
+fi
+
+# 3. catkin build; only build inputs matter (Python sources are used in place)
+build_sum="$(cd "$REPO" && find -L src -maxdepth 3 \( -name package.xml -o -name CMakeLists.txt \
+    -o -name setup.py -o -name '*.msg' -o -name '*.srv' -o -name '*.action' \) \
+    -not -path src/CMakeLists.txt -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
+if [ ! -f "$REPO/catkin_ws/devel/setup.bash" ] || [ "$(cat "$STAMPS/catkin" 2>/dev/null)" != "$build_sum" ]; then
+  say "building catkin_ws"
+  (
+    cd "$REPO/catkin_ws"
+    catkin_make -DPYTHON_EXECUTABLE="$VENV/bin/python" -DCATKIN_ENABLE_TESTING=OFF \
+      -DCMAKE_BUILD_TYPE=Release -j2 >"$STAMPS/catkin_make.log" 2>&1 \
+      || { tail -40 "$STAMPS/catkin_make.log"; exit 1; }
+  )
+  echo "$build_sum" >"$STAMPS/catkin"
+fi
+say "ready (source scripts/env.sh)"

@@ -1,0 +1,1 @@
+"""lfd_bridge: ROS-free core modules (importable without a ROS master)."""

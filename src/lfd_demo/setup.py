@@ -1,0 +1,5 @@
+"""Makes the ROS-free core of lfd_demo importable from the catkin devel space."""
+from setuptools import setup
+from catkin_pkg.python_setup import generate_distutils_setup
+
+setup(**generate_distutils_setup(packages=["lfd_demo"], package_dir={"": "src"}))

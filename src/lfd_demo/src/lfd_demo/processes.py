@@ -1,0 +1,140 @@
+"""Process control for a ROS graph: a rosmaster on a free port and nodes started with
+rosrun, each in its own process group so that stopping them never leaves orphans.
+
+Used by the demo, the benchmarks and the pytest fixtures alike.
+"""
+import os
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+import xmlrpc.client
+from pathlib import Path
+
+DEFAULT_MASTER_PORT = 11311
+
+
+def free_port(avoid=(DEFAULT_MASTER_PORT,)):
+    """A TCP port that nothing listens on now (never the default master port)."""
+    while True:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        if port not in avoid:
+            return port
+
+
+def _stop_process_group(proc, grace=5.0):
+    """SIGINT (what rospy expects), then SIGTERM, then SIGKILL to the whole group."""
+    if proc.poll() is not None:
+        return
+    for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=wait)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+class RosMaster:
+    """A rosmaster process on its own port, with its own ROS_HOME for logs."""
+
+    def __init__(self, port=None, log_dir=None):
+        self.port = port or free_port()
+        self.uri = f"http://127.0.0.1:{self.port}/"
+        self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lfd_ros_"))
+        self.proc = None
+
+    def env(self, base=None):
+        env = dict(os.environ if base is None else base)
+        env["ROS_MASTER_URI"] = self.uri
+        env["ROS_HOME"] = str(self.log_dir)
+        env["ROS_LOG_DIR"] = str(self.log_dir / "log")
+        env.setdefault("ROS_IP", "127.0.0.1")
+        env.pop("ROS_HOSTNAME", None)
+        return env
+
+    def start(self, timeout=20.0):
+        log = open(self.log_dir / "rosmaster.log", "wb")
+        self.proc = subprocess.Popen(["rosmaster", "--core", "-p", str(self.port)],
+                                     env=self.env(), stdout=log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"rosmaster exited with {self.proc.returncode}; "
+                                   f"see {self.log_dir / 'rosmaster.log'}")
+            if self.is_up():
+                return self
+            time.sleep(0.05)
+        self.stop()
+        raise RuntimeError(f"rosmaster on port {self.port} did not come up in {timeout} s")
+
+    def is_up(self):
+        try:
+            code, _, _ = xmlrpc.client.ServerProxy(self.uri).getSystemState("/harness")
+            return code == 1
+        except OSError:
+            return False
+
+    def lookup_service(self, name):
+        """The service's rosrpc URI, or None when nobody offers it."""
+        code, _, uri = xmlrpc.client.ServerProxy(self.uri).lookupService("/harness", name)
+        return uri if code == 1 else None
+
+    def stop(self):
+        if self.proc is not None:
+            _stop_process_group(self.proc)
+
+
+class Node:
+    """One `rosrun pkg executable args...` process in its own process group."""
+
+    def __init__(self, master, package, executable, args=(), name=None, log_dir=None):
+        self.master = master
+        self.package, self.executable = package, executable
+        self.args = list(args)
+        self.name = name or executable
+        self.log_path = Path(log_dir or master.log_dir) / f"{self.name}.{os.getpid()}.{id(self)}.log"
+        self.proc = None
+
+    def start(self, extra_env=None):
+        env = self.master.env()
+        env["PYTHONUNBUFFERED"] = "1"
+        env.update(extra_env or {})
+        self._log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(["rosrun", self.package, self.executable, *self.args],
+                                     env=env, stdout=self._log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+        return self
+
+    def wait_for_service(self, service, timeout=30.0):
+        """Block until `service` is registered with the master; fail early if the node died."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"{self.package}/{self.executable} exited with "
+                                   f"{self.proc.returncode}:\n{self.log_text()}")
+            if self.master.lookup_service(service):
+                return
+            time.sleep(0.05)
+        raise TimeoutError(f"service {service} not up after {timeout} s:\n{self.log_text()}")
+
+    def log_text(self, tail=4000):
+        try:
+            return self.log_path.read_text(errors="replace")[-tail:]
+        except OSError:
+            return ""
+
+    def alive(self):
+        return self.proc is not None and self.proc.poll() is None
+
+    def stop(self):
+        if self.proc is not None:
+            _stop_process_group(self.proc)
+            self._log.close()

@@ -1,0 +1,6 @@
+# Link position kept inside a region; wire-identical to moveit_msgs/PositionConstraint 0.11.4.
+std_msgs/Header header
+string link_name
+geometry_msgs/Vector3 target_point_offset
+BoundingVolume constraint_region
+float64 weight

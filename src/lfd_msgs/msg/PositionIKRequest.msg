@@ -1,0 +1,10 @@
+# Inverse kinematics query; wire-identical to moveit_msgs/PositionIKRequest 0.11.4.
+string group_name
+RobotState robot_state
+Constraints constraints
+bool avoid_collisions
+string ik_link_name
+geometry_msgs/PoseStamped pose_stamped
+string[] ik_link_names
+geometry_msgs/PoseStamped[] pose_stamped_vector
+duration timeout

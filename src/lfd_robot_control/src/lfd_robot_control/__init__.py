@@ -1,0 +1,1 @@
+"""lfd_robot_control: ROS-free core modules (importable without a ROS master)."""
