@@ -16,7 +16,7 @@ class IkLinkError(RobotModelError):
     """The IK link does not move rigidly with the chain tip."""
 
 
-def verify_analytic(geo, chain, samples=100, seed=1, tol=1e-9):
+def verify_analytic(solver, chain, samples=100, seed=1, tol=1e-9):
     """Reason (str) why the derived geometry is wrong, or None when FK -> IK reproduces
     random configurations within limits (the original among the solutions, every solution
     on the pose)."""
@@ -26,7 +26,7 @@ def verify_analytic(geo, chain, samples=100, seed=1, tol=1e-9):
     for _ in range(samples):
         q = rng.uniform(lo, hi)
         t = chain.fk(q)
-        sols = opw.expand_turns(opw.solve(geo, t[:3, 3], t[:3, :3], q), chain.lower, chain.upper)
+        sols = solver.solve(t[:3, 3], t[:3, :3], q)
         if not any(np.abs(np.asarray(s) - q).max() < 1e-6 for s in sols):
             return f"configuration {np.round(q, 4).tolist()} not recovered"
         for s in sols:
@@ -43,18 +43,18 @@ class ArmKinematics:
         self.chain = model.chain(base, tip)
         self.joint_names = self.chain.joint_names
         self.numeric = NumericIk(self.chain)
-        self.geometry, self.reason = None, ""
+        self.analytic, self.reason = None, ""
         if method in ("auto", "analytic"):
             try:
-                geo = opw.derive(self.chain)
-                self.reason = verify_analytic(geo, self.chain, verify_samples) or ""
+                solver = opw.OpwSolver(opw.derive(self.chain), self.chain.lower, self.chain.upper)
+                self.reason = verify_analytic(solver, self.chain, verify_samples) or ""
                 if not self.reason:
-                    self.geometry = geo
+                    self.analytic = solver
             except opw.NotOpwError as exc:
                 self.reason = str(exc)
-            if method == "analytic" and self.geometry is None:
+            if method == "analytic" and self.analytic is None:
                 raise opw.NotOpwError(self.reason)
-        self.method = "analytic" if self.geometry is not None else "numeric"
+        self.method = "analytic" if self.analytic is not None else "numeric"
         self._tip_moving, self._tip_offset = model.rigidly_attached(tip)
         self._link_offsets = {}
 
@@ -81,15 +81,14 @@ class ArmKinematics:
         collisions. One solution unless all_solutions; [] when there is none."""
         t_tip = target if link in (None, self.tip) else target @ self.tip_from_link(link)
         seed = None if seed is None else np.asarray(seed, dtype=float)
-        if self.geometry is not None:
-            sols = opw.solve(self.geometry, t_tip[:3, 3], t_tip[:3, :3], seed)
-            sols = opw.expand_turns(sols, self.chain.lower, self.chain.upper)
-            if seed is not None:
-                sols = opw.sort_by_distance(sols, seed)
+        if self.analytic is not None:
+            sols = self.analytic.solve(t_tip[:3, 3], t_tip[:3, :3], seed)
+            if accept is None:
+                return list(sols) if all_solutions else list(sols[:1])
             out = []
             for s in sols:
-                if accept is None or accept(np.asarray(s)):
-                    out.append(np.asarray(s))
+                if accept(s):
+                    out.append(s)
                     if not all_solutions:
                         break
             return out
