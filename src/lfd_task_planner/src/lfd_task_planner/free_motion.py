@@ -1,0 +1,74 @@
+"""Collision-free joint-space motions: the straight joint line when it is free (most moves
+in an open cell), otherwise OMPL's RRTConnect with path simplification."""
+import time
+
+import numpy as np
+
+_OMPL_QUIET = False
+
+
+def _quiet_ompl():
+    global _OMPL_QUIET
+    if not _OMPL_QUIET:
+        from ompl import util as ou
+        ou.setLogLevel(ou.LOG_WARN)
+        _OMPL_QUIET = True
+
+
+def densify(path, max_step):
+    """Insert joint-space points so no joint moves more than max_step between neighbours."""
+    path = np.asarray(path, dtype=float)
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
+        for k in range(1, n + 1):
+            out.append(a + (b - a) * (k / n))
+    return np.array(out)
+
+
+def segment_free(a, b, is_valid, max_step):
+    """True when every configuration on the joint line a -> b (at max_step) is valid;
+    checks the middle first, where collisions are likeliest to show."""
+    pts = densify([a, b], max_step)[1:-1]
+    order = np.argsort(np.abs(np.arange(len(pts)) - (len(pts) - 1) / 2.0))
+    return all(is_valid(pts[i]) for i in order)
+
+
+def plan(q_start, q_goal, is_valid, lower, upper, budget=1.0, max_step=0.05, simplify=True):
+    """Joint path (K, dof) from q_start to q_goal whose every max_step-spaced configuration
+    is valid, or None when none was found within `budget` seconds."""
+    q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
+    if segment_free(q_start, q_goal, is_valid, max_step):
+        return np.array([q_start, q_goal])
+    _quiet_ompl()
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    dof = len(q_start)
+    space = ob.RealVectorStateSpace(dof)
+    bounds = ob.RealVectorBounds(dof)
+    for i in range(dof):
+        bounds.setLow(i, float(lower[i]))
+        bounds.setHigh(i, float(upper[i]))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+    setup.setStateValidityChecker(lambda s: bool(is_valid(np.array([s[i] for i in range(dof)]))))
+    si = setup.getSpaceInformation()
+    # OMPL's resolution is a fraction of the space's extent; convert max_step to it
+    si.setStateValidityCheckingResolution(max(1e-4, max_step / space.getMaximumExtent()))
+    start, goal = space.allocState(), space.allocState()
+    for i in range(dof):
+        start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+    setup.setStartAndGoalStates(start, goal)
+    setup.setPlanner(og.RRTConnect(si))
+    t0 = time.perf_counter()
+    status = setup.solve(float(budget))
+    if not setup.haveExactSolutionPath():
+        return None
+    if simplify:
+        setup.simplifySolution(max(0.01, budget - (time.perf_counter() - t0)))
+    path = setup.getSolutionPath()
+    pts = np.array([[path.getState(k)[i] for i in range(dof)] for k in range(path.getStateCount())])
+    del status
+    pts[0], pts[-1] = q_start, q_goal
+    return pts

@@ -1,0 +1,367 @@
+"""From an MTDF task to one joint trajectory: per pick, move to pre-grasp, open, approach,
+close, attach, lift; per place, transport, descend, open, detach, retreat. A grasp is only
+taken when the same object-in-hand transform also reaches its place pose free of
+collisions (MTC's backward propagation); when a later stage fails, the next grasp is tried.
+Every failure names the keyframe and the cause."""
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import error_codes as ec
+from . import free_motion, timing
+from .cartesian import straight_line
+from .grasps import score, shape_grasps
+from .trajectory import TrajectoryBuilder
+from .transforms import invert
+
+
+@dataclass
+class PlannerConfig:
+    velocity_scaling: float = 0.5          # fraction of the URDF joint velocity limits
+    acceleration: float = 4.0              # rad/s^2 (and m/s^2 for prismatic arm joints)
+    gripper_acceleration: float = 0.5      # m/s^2 for the finger joints
+    cartesian_step: float = 0.005          # m between IK points of straight motions
+    joint_step: float = 0.03               # rad between collision checks of free motions
+    max_grasps: int = 24                   # candidates tried per pick, best first
+    free_motion_budget: float = 2.0        # s per free motion (within the request budget)
+    sample_dt: float = 0.02                # s between trajectory points
+    support_distance: float = 0.002        # m: objects this close at pick/place are supports
+
+
+class PlanningFailure(Exception):
+    def __init__(self, code, message, keyframe=-1):
+        super().__init__(message)
+        self.code, self.keyframe = code, keyframe
+
+
+class _CandidateFailed(Exception):
+    """One grasp candidate failed at a stage; the planner tries the next one."""
+
+    def __init__(self, keyframe, stage, why):
+        super().__init__(why)
+        self.keyframe, self.stage, self.why = keyframe, stage, why
+
+
+@dataclass
+class WorldObject:
+    """A collision object: id, pose in the planning frame, shapes in the object's frame as
+    (kind, dims, pose) tuples (mesh dims = (vertices, triangles))."""
+    id: str
+    pose: np.ndarray
+    shapes: list
+
+
+@dataclass
+class PlanResult:
+    code: int
+    message: str
+    trajectory: object = None
+    failed_keyframe: int = -1
+    seconds: float = 0.0
+    events: list = field(default_factory=list)   # (point index, "attach"/"detach", object, link)
+
+
+def _translate(t, dxyz, world=True):
+    d = np.eye(4)
+    d[:3, 3] = dxyz
+    return d @ t if world else t @ d
+
+
+class TaskPlanner:
+    """Plans MTDF tasks for one robot cell."""
+
+    def __init__(self, model, arm, grasp_data, checker, config=None):
+        self.model, self.arm, self.gd, self.checker = model, arm, grasp_data, checker
+        self.cfg = config or PlannerConfig()
+        self.arm_joints = arm.joint_names
+        self.finger_joints = list(grasp_data.joints)
+        for j in self.finger_joints:
+            if j not in model.joints:
+                raise ValueError(f"grasp_data joint '{j}' is not in the robot description")
+        self.joint_names = self.arm_joints + self.finger_joints
+        self.arm_cols = list(range(len(self.arm_joints)))
+        self.finger_cols = list(range(len(self.arm_joints), len(self.joint_names)))
+        self.tcp = grasp_data.tcp_link
+        if self.tcp not in model.links:
+            raise ValueError(f"grasp_data tcp_link '{self.tcp}' is not in the robot description")
+        self.attach_link, self.link_to_tcp = model.rigidly_attached(self.tcp)
+        self.gripper_links = self._gripper_links()
+        scale = self.cfg.velocity_scaling
+        self.vmax_arm = np.array([model.joints[j].velocity for j in self.arm_joints]) * scale
+        self.amax_arm = np.full(len(self.arm_joints), self.cfg.acceleration)
+        self.vmax_fingers = np.array([min(model.joints[j].velocity, 1.0) for j in self.finger_joints])
+        self.amax_fingers = np.full(len(self.finger_joints), self.cfg.gripper_acceleration)
+        self.tip_offset = self._fingertip_offset()
+
+    # cell facts -----------------------------------------------------------------------
+    def _gripper_links(self):
+        """Links moved with the attach link but not on the arm chain: palm, fingers, tcp."""
+        out, stack = [], [self.attach_link]
+        while stack:
+            link = stack.pop()
+            for j in self.model.child_joints(link):
+                out.append(j.child)
+                stack.append(j.child)
+        return [self.attach_link] + out
+
+    def _fingertip_offset(self):
+        """How far beyond the TCP (along its z) the finger geometry reaches, at q = 0."""
+        t = self.model.link_transforms({})
+        to_tcp = invert(t[self.tcp])
+        reach = 0.0
+        for link in self.gripper_links:
+            for shape in self.model.links[link].collisions:
+                if shape.kind != "box":
+                    continue
+                corners = np.array([[sx, sy, sz] for sx in (-.5, .5) for sy in (-.5, .5) for sz in (-.5, .5)])
+                pts = (corners * np.array(shape.dims)) @ shape.origin[:3, :3].T + shape.origin[:3, 3]
+                pts = (to_tcp @ t[link] @ np.c_[pts, np.ones(8)].T).T
+                if link != self.attach_link:
+                    reach = max(reach, float(pts[:, 2].max()))
+        return reach
+
+    # helpers ------------------------------------------------------------------------------
+    def full(self, q_arm, fingers):
+        return np.concatenate([q_arm, fingers])
+
+    def _valid(self, fingers, allowed=()):
+        """Validity callable over arm configurations with the fingers fixed."""
+        def check(q):
+            return not self.checker.in_collision(self._state(q, fingers), allowed=allowed)
+        return check
+
+    def _state(self, q_arm, fingers):
+        s = dict(zip(self.arm_joints, q_arm))
+        s.update(zip(self.finger_joints, fingers))
+        return s
+
+    def _supports(self, obj_id, pose):
+        """Objects touching obj_id when it sits at pose (its support surfaces)."""
+        return set(self.checker.objects_near(obj_id, pose, self.cfg.support_distance))
+
+    def _deadline_check(self, deadline, cancelled, keyframe):
+        if cancelled is not None and cancelled():
+            raise PlanningFailure(ec.PREEMPTED, f"keyframe {keyframe}: planning cancelled", keyframe)
+        if time.perf_counter() > deadline:
+            raise PlanningFailure(ec.TIMED_OUT, f"keyframe {keyframe}: planning budget exhausted", keyframe)
+
+    # planning -------------------------------------------------------------------------------
+    def plan(self, task, objects, origin, start, budget=10.0, feedback=None, cancelled=None):
+        """PlanResult for the task; `objects` maps id -> WorldObject (planning frame),
+        `origin` is the task origin (4x4), `start` maps joint name -> position."""
+        t0 = time.perf_counter()
+        deadline = t0 + budget
+        try:
+            result = self._plan(task, objects, origin, start, deadline, feedback, cancelled)
+        except PlanningFailure as exc:
+            result = PlanResult(exc.code, str(exc), failed_keyframe=exc.keyframe)
+        result.seconds = time.perf_counter() - t0
+        return result
+
+    def _plan(self, task, objects, origin, start, deadline, feedback, cancelled):
+        for d in task.object_descriptors:
+            if d not in objects:
+                raise PlanningFailure(ec.INVALID_OBJECT_NAME,
+                                      f"task: object '{d}' is not in the planning scene", -1)
+        self.checker.set_world(objects)
+        q_arm = np.array([float(start.get(j, 0.0)) for j in self.arm_joints])
+        fingers = np.array([float(start.get(j, 0.0)) for j in self.finger_joints])
+        if not self.arm.chain.within_limits(q_arm):
+            raise PlanningFailure(ec.START_STATE_INVALID, "start state: arm joints outside their limits")
+        contacts = self.checker.contacts(self._state(q_arm, fingers))
+        if contacts:
+            raise PlanningFailure(ec.START_STATE_IN_COLLISION,
+                                  f"start state in collision: {', '.join(' - '.join(p) for p in contacts)}")
+        builder = TrajectoryBuilder(self.joint_names, self.full(q_arm, fingers))
+        events = []
+        pending = []                 # arm pieces waiting to be timed together
+        poses = {k: v.pose.copy() for k, v in objects.items()}
+        count = len(task.keyframes)
+        for i in range(0, count, 2):
+            pick, place = task.keyframes[i], task.keyframes[i + 1]
+            if feedback:
+                feedback(i, count, "pick", f"planning pick of '{pick.object}'")
+            obj = objects[pick.object]
+            t_place = origin @ _pose_matrix(place.position, place.orientation)
+            plan = self._plan_pair(pick, place, obj, poses[pick.object], t_place, q_arm, fingers,
+                                   deadline, cancelled)
+            # time and append: arm motions merge until a gripper action forces a stop
+            for piece in plan:
+                if piece[0] == "arm":
+                    pending.append(piece)
+                    continue
+                self._flush(builder, pending)
+                pending = []
+                _, stage, kf, f_from, f_to = piece
+                ts, q, qd, qdd = timing.cubic_move(f_from, f_to, self.vmax_fingers, self.amax_fingers,
+                                                   self.cfg.sample_dt)
+                builder.append(ts, q, qd, qdd, self.finger_cols, kf.index, kf.type, kf.object, stage)
+                if stage == "close":
+                    events.append((builder.count - 1, "attach", kf.object, self.attach_link))
+                elif stage == "release":
+                    events.append((builder.count - 1, "detach", kf.object, self.attach_link))
+            q_arm, fingers = plan[-1][3][-1], self._open()
+            poses[pick.object] = t_place
+            self.checker.move_object(pick.object, t_place)
+            if feedback:
+                feedback(i + 1, count, "place", f"placed '{place.object}'")
+        self._flush(builder, pending)
+        traj = builder.build()
+        return PlanResult(ec.SUCCESS, "ok", traj, events=events)
+
+    def _open(self):
+        return np.array(self.gd.pregrasp_posture, dtype=float)
+
+    def _flush(self, builder, pieces):
+        """Time consecutive arm pieces as one motion (at rest at both ends) and append them,
+        each sample labelled with the piece whose stretch of path length it lies in."""
+        if not pieces:
+            return
+        path, ends = [pieces[0][3][0]], []
+        for piece in pieces:
+            path.extend(piece[3][1:])
+            ends.append(len(path) - 1)
+        path = np.array(path)
+        ts, q, qd, qdd = timing.parameterize(path, self.vmax_arm, self.amax_arm, self.cfg.sample_dt)
+        chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+        if travelled[-1] > 0:
+            travelled *= chord[-1] / travelled[-1]
+        labels = np.clip(np.searchsorted(chord[ends], travelled - 1e-12, side="left"), 0, len(pieces) - 1)
+        labels = np.maximum.accumulate(labels)
+        k, n = 1, len(ts)
+        while k < n:
+            e = k
+            while e + 1 < n and labels[e + 1] == labels[k]:
+                e += 1
+            _, stage, kf, _ = pieces[labels[k]]
+            sl = slice(k - 1, e + 1)
+            builder.append(ts[sl] - ts[k - 1], q[sl], qd[sl], qdd[sl], self.arm_cols,
+                           kf.index, kf.type, kf.object, stage)
+            k = e + 1
+
+    def _grasp_candidates(self, obj, t_obj, t_place):
+        gs = []
+        for kind, dims, pose in obj.shapes:
+            mesh = None
+            if kind == "mesh":
+                import trimesh
+                mesh = trimesh.Trimesh(np.asarray(dims[0]), np.asarray(dims[1]), process=False)
+            gs.extend(shape_grasps(kind, dims, pose, self.gd, self.tip_offset, mesh=mesh))
+        gs.sort(key=lambda g: -min(score(g, t_obj), score(g, t_place)))
+        return gs[: self.cfg.max_grasps]
+
+    def _plan_pair(self, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline, cancelled):
+        candidates = self._grasp_candidates(obj, t_obj, t_place)
+        if not candidates:
+            raise PlanningFailure(ec.PLANNING_FAILED,
+                                  f"keyframe {pick.index}: no grasp of '{obj.id}' fits the gripper "
+                                  f"(needs a width between {self.gd.min_finger_width} and "
+                                  f"{self.gd.max_grasp_width} m)", pick.index)
+        failures = []
+        for cand in candidates:
+            self._deadline_check(deadline, cancelled, pick.index)
+            try:
+                return self._try_grasp(cand, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline)
+            except _CandidateFailed as f:
+                failures.append(f)
+        # the furthest stage reached tells the user most
+        order = ["grasp", "approach", "lift", "place", "descend", "retreat", "transport", "move_to_pregrasp"]
+        worst = max(failures, key=lambda f: (f.keyframe, order.index(f.stage) if f.stage in order else 0))
+        code = ec.NO_IK_SOLUTION if worst.stage in ("grasp", "place") else ec.PLANNING_FAILED
+        what = "pick" if worst.keyframe == pick.index else "place"
+        raise PlanningFailure(code, f"keyframe {worst.keyframe} ({what} '{obj.id}'): {worst.why} "
+                              f"(all {len(candidates)} grasp candidates failed)", worst.keyframe)
+
+    def _ik(self, target, seed, valid):
+        sols = self.arm.ik(target, link=self.tcp, seed=seed, accept=valid)
+        return sols[0] if sols else None
+
+    def _try_grasp(self, cand, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline):
+        gd, ck = self.gd, self.checker
+        g = cand.tcp_in_object
+        open_f = self._open()
+        closed_f = np.array(gd.posture_for_width(cand.width))
+        t_grasp = t_obj @ g
+        t_pre = _translate(t_grasp, (0.0, 0.0, -gd.approach_distance), world=False)
+        t_lift = _translate(t_grasp, (0.0, 0.0, gd.lift_distance))
+        t_place_tcp = t_place @ g
+        t_preplace = _translate(t_place_tcp, (0.0, 0.0, gd.approach_distance))
+        t_retreat = _translate(t_place_tcp, (0.0, 0.0, -gd.retreat_distance), world=False)
+        pick_support = self._supports(obj.id, t_obj)
+        place_support = self._supports(obj.id, t_place)
+        grip = {(obj.id, link) for link in self.gripper_links}
+        near_pick = {(obj.id, s) for s in pick_support}
+        near_place = {(obj.id, s) for s in place_support}
+
+        # 1. grasp configuration (fingers open, the object still in the world)
+        valid_open = self._valid(open_f, grip)
+        q_grasp = self._ik(t_grasp, q_cur, valid_open)
+        if q_grasp is None:
+            raise _CandidateFailed(pick.index, "grasp", "no collision-free IK solution for the grasp pose")
+        # 2. with the object in hand: the place configuration (backward propagation)
+        link_to_obj = self.link_to_tcp @ invert(g)
+        ck.attach(obj.id, self.attach_link, link_to_obj, touch_links=self.gripper_links)
+        try:
+            held = self._valid(closed_f, near_place)
+            q_place = self._ik(t_place_tcp, q_grasp, held)
+            if q_place is None:
+                raise _CandidateFailed(place.index, "place",
+                                       "place pose unreachable or in collision with this grasp")
+            descend = straight_line(self.arm, q_place, t_preplace, self.tcp, self.cfg.cartesian_step,
+                                    accept=held)
+            if descend is None:
+                raise _CandidateFailed(place.index, "descend", "no straight descent to the place pose")
+            lift = straight_line(self.arm, q_grasp, t_lift, self.tcp, self.cfg.cartesian_step,
+                                 accept=self._valid(closed_f, near_pick))
+            if lift is None:
+                raise _CandidateFailed(pick.index, "lift", "no straight lift after the grasp")
+        finally:
+            ck.detach(obj.id, t_obj)
+        approach = straight_line(self.arm, q_grasp, t_pre, self.tcp, self.cfg.cartesian_step, accept=valid_open)
+        if approach is None:
+            raise _CandidateFailed(pick.index, "approach", "no straight approach to the grasp")
+        # 3. retreat after release: the object stays at its place pose
+        ck.move_object(obj.id, t_place)
+        try:
+            retreat = straight_line(self.arm, q_place, t_retreat, self.tcp, self.cfg.cartesian_step,
+                                    accept=self._valid(open_f, grip))
+        finally:
+            ck.move_object(obj.id, t_obj)
+        if retreat is None:
+            raise _CandidateFailed(place.index, "retreat", "no straight retreat from the place pose")
+        # 4. free motions: to the pre-grasp (object in the world), transport (object in hand)
+        budget = min(self.cfg.free_motion_budget, max(0.05, deadline - time.perf_counter()))
+        to_pre = free_motion.plan(q_cur, approach[-1], self._valid(fingers_cur), self.arm.chain.lower,
+                                  self.arm.chain.upper, budget, self.cfg.joint_step)
+        if to_pre is None:
+            raise _CandidateFailed(pick.index, "move_to_pregrasp", f"no collision-free path to the "
+                                   f"pre-grasp within {budget:.2f} s")
+        ck.attach(obj.id, self.attach_link, link_to_obj, touch_links=self.gripper_links)
+        try:
+            budget = min(self.cfg.free_motion_budget, max(0.05, deadline - time.perf_counter()))
+            transport = free_motion.plan(lift[-1], descend[-1], self._valid(closed_f), self.arm.chain.lower,
+                                         self.arm.chain.upper, budget, self.cfg.joint_step)
+        finally:
+            ck.detach(obj.id, t_obj)
+        if transport is None:
+            raise _CandidateFailed(place.index, "transport", f"no collision-free transport path within "
+                                   f"{budget:.2f} s")
+        return [
+            ("arm", "move_to_pregrasp", pick, free_motion.densify(to_pre, self.cfg.joint_step)),
+            ("gripper", "open", pick, fingers_cur, open_f),
+            ("arm", "approach", pick, approach[::-1]),
+            ("gripper", "close", pick, open_f, closed_f),
+            ("arm", "lift", pick, lift),
+            ("arm", "transport", place, free_motion.densify(transport, self.cfg.joint_step)),
+            ("arm", "place", place, descend[::-1]),
+            ("gripper", "release", place, closed_f, open_f),
+            ("arm", "retreat", place, retreat),
+        ]
+
+
+def _pose_matrix(position, quaternion):
+    from .transforms import pose_to_matrix
+    return pose_to_matrix(position, quaternion)
+
