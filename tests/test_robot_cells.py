@@ -718,14 +718,16 @@ def test_mesh_uris_resolve_to_support_files(expanded, support, cell):
     assert uris == _mesh_uris(support(cell))
 
 
-def _primitive(link_element):
-    c = link_element.find("collision")
-    origin = c.find("origin")
-    xyz = _floats(origin.get("xyz") if origin is not None else None, (0, 0, 0))
-    rpy = _floats(origin.get("rpy") if origin is not None else None, (0, 0, 0))
-    geometry = c.find("geometry")
-    (shape,) = list(geometry)
-    return transform(xyz, rpy_matrix(rpy)), shape
+def _primitives(link_element):
+    """[(transform, shape element)] of every collision element of a link."""
+    out = []
+    for c in link_element.findall("collision"):
+        origin = c.find("origin")
+        xyz = _floats(origin.get("xyz") if origin is not None else None, (0, 0, 0))
+        rpy = _floats(origin.get("rpy") if origin is not None else None, (0, 0, 0))
+        (shape,) = list(c.find("geometry"))
+        out.append((transform(xyz, rpy_matrix(rpy)), shape))
+    return out
 
 
 @needs_shared
@@ -742,18 +744,20 @@ def test_primitives_cover_support_collision_meshes(expanded, support, cell):
         uri = ref_uris[link]["collision"][0]
         package, _, rel = uri[len("package://"):].partition("/")
         mesh = trimesh.load(str(ROS_INDUSTRIAL / package / rel), force="mesh")
-        t, shape = _primitive(prim.links[link])
-        local = (np.linalg.inv(t) @ np.c_[mesh.vertices, np.ones(len(mesh.vertices))].T).T[:, :3]
-        if shape.tag == "box":
-            half = np.array(_floats(shape.get("size"), ())) / 2
-            assert (np.abs(local) <= half + tol).all(), f"{cell}/{link}: mesh sticks out of its box"
-            volume = float(np.prod(2 * half))
-        elif shape.tag == "cylinder":
-            r, length = float(shape.get("radius")), float(shape.get("length"))
-            assert (np.hypot(local[:, 0], local[:, 1]) <= r + tol).all(), f"{cell}/{link}: radius"
-            assert (np.abs(local[:, 2]) <= length / 2 + tol).all(), f"{cell}/{link}: length"
-            volume = math.pi * r * r * length
-        else:
-            raise AssertionError(f"{cell}/{link}: unexpected primitive {shape.tag}")
+        covered = np.zeros(len(mesh.vertices), dtype=bool)
+        volume = 0.0
+        for t, shape in _primitives(prim.links[link]):
+            local = (np.linalg.inv(t) @ np.c_[mesh.vertices, np.ones(len(mesh.vertices))].T).T[:, :3]
+            if shape.tag == "box":
+                half = np.array(_floats(shape.get("size"), ())) / 2
+                covered |= (np.abs(local) <= half + tol).all(axis=1)
+                volume += float(np.prod(2 * half))
+            elif shape.tag == "cylinder":
+                r, length = float(shape.get("radius")), float(shape.get("length"))
+                covered |= (np.hypot(local[:, 0], local[:, 1]) <= r + tol) & (np.abs(local[:, 2]) <= length / 2 + tol)
+                volume += math.pi * r * r * length
+            else:
+                raise AssertionError(f"{cell}/{link}: unexpected primitive {shape.tag}")
+        assert covered.all(), f"{cell}/{link}: {int((~covered).sum())} mesh vertices outside its primitives"
         aabb = float(np.prod(mesh.bounds[1] - mesh.bounds[0]))
         assert volume <= 2.0 * aabb, f"{cell}/{link}: primitive {volume:.2e} vs mesh box {aabb:.2e}"

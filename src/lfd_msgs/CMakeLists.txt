@@ -57,6 +57,7 @@ add_service_files(
   GetPositionFK.srv
   GetPositionIK.srv
   GetRobotInfo.srv
+  SceneFile.srv
   SetDrivePower.srv
   StopMotion.srv
   TaskPlanning.srv

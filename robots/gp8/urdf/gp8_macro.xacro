@@ -58,15 +58,41 @@
       </primitive>
     </xacro:lfd_arm_link>
 
-    <xacro:lfd_arm_link name="${prefix}link_4_r" use_meshes="${use_meshes}"
-        visual_mesh="${gp8_mesh_dir}/visual/gp8_link_4_r.stl"
-        collision_mesh="${gp8_mesh_dir}/collision/gp8_link_4_r.stl"
-        material_name="lfd_yaskawa_blue" rgba="${lfd_rgba_yaskawa_blue}">
-      <primitive>
-        <origin xyz="-0.1175 0 0" rpy="0 0 0"/>
-        <geometry><box size="0.315 0.12 0.12"/></geometry>
-      </primitive>
-    </xacro:lfd_arm_link>
+    <!-- forearm: the wrist end is a fork around link_5_b, so its collision is a body box
+         and one box per fork arm (the tool plate turns between the arms); the visual is
+         one box -->
+    <link name="${prefix}link_4_r">
+      <xacro:if value="${use_meshes}">
+        <visual>
+          <origin xyz="0 0 0" rpy="0 0 0"/>
+          <geometry><mesh filename="${gp8_mesh_dir}/visual/gp8_link_4_r.stl"/></geometry>
+          <material name="lfd_yaskawa_blue"><color rgba="${lfd_rgba_yaskawa_blue}"/></material>
+        </visual>
+        <collision>
+          <origin xyz="0 0 0" rpy="0 0 0"/>
+          <geometry><mesh filename="${gp8_mesh_dir}/collision/gp8_link_4_r.stl"/></geometry>
+        </collision>
+      </xacro:if>
+      <xacro:unless value="${use_meshes}">
+        <visual>
+          <origin xyz="-0.1165 0 0" rpy="0 0 0"/>
+          <geometry><box size="0.315 0.12 0.12"/></geometry>
+          <material name="lfd_yaskawa_blue"><color rgba="${lfd_rgba_yaskawa_blue}"/></material>
+        </visual>
+        <collision>
+          <origin xyz="-0.167 0 0" rpy="0 0 0"/>
+          <geometry><box size="0.214 0.12 0.12"/></geometry>
+        </collision>
+        <collision>
+          <origin xyz="-0.0095 0.04575 0" rpy="0 0 0"/>
+          <geometry><box size="0.101 0.0285 0.12"/></geometry>
+        </collision>
+        <collision>
+          <origin xyz="-0.0095 -0.04575 0" rpy="0 0 0"/>
+          <geometry><box size="0.101 0.0285 0.12"/></geometry>
+        </collision>
+      </xacro:unless>
+    </link>
 
     <xacro:lfd_arm_link name="${prefix}link_5_b" use_meshes="${use_meshes}"
         visual_mesh="${gp8_mesh_dir}/visual/gp8_link_5_b.stl"
@@ -85,7 +111,7 @@
         material_name="lfd_yaskawa_blue" rgba="${lfd_rgba_yaskawa_blue}">
       <primitive>
         <origin xyz="0.0725 0 0" rpy="0 ${pi/2} 0"/>
-        <geometry><cylinder radius="0.035" length="0.015"/></geometry>
+        <geometry><cylinder radius="0.031" length="0.015"/></geometry>
       </primitive>
     </xacro:lfd_arm_link>
 

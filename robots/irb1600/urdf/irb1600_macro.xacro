@@ -58,15 +58,37 @@
       </primitive>
     </xacro:lfd_arm_link>
 
-    <xacro:lfd_arm_link name="${prefix}link_4" use_meshes="${use_meshes}"
-        visual_mesh="${irb1600_mesh_dir}/irb1600/visual/link_4.stl"
-        collision_mesh="${irb1600_mesh_dir}/irb1600/collision/link_4.stl"
-        material_name="lfd_abb_orange" rgba="${lfd_rgba_abb_orange}">
-      <primitive>
-        <origin xyz="0.185 0 0" rpy="0 0 0"/>
-        <geometry><box size="0.35 0.14 0.12"/></geometry>
-      </primitive>
-    </xacro:lfd_arm_link>
+    <!-- forearm: a body box, and around the joint_5 axis a cylinder holding the fork
+         (every part of the fork lies within 56 mm of that axis), so the tool turns past
+         it at any joint_5 angle; the visual is one box -->
+    <link name="${prefix}link_4">
+      <xacro:if value="${use_meshes}">
+        <visual>
+          <origin xyz="0 0 0" rpy="0 0 0"/>
+          <geometry><mesh filename="${irb1600_mesh_dir}/irb1600/visual/link_4.stl"/></geometry>
+          <material name="lfd_abb_orange"><color rgba="${lfd_rgba_abb_orange}"/></material>
+        </visual>
+        <collision>
+          <origin xyz="0 0 0" rpy="0 0 0"/>
+          <geometry><mesh filename="${irb1600_mesh_dir}/irb1600/collision/link_4.stl"/></geometry>
+        </collision>
+      </xacro:if>
+      <xacro:unless value="${use_meshes}">
+        <visual>
+          <origin xyz="0.185 0 0" rpy="0 0 0"/>
+          <geometry><box size="0.35 0.14 0.12"/></geometry>
+          <material name="lfd_abb_orange"><color rgba="${lfd_rgba_abb_orange}"/></material>
+        </visual>
+        <collision>
+          <origin xyz="0.1365 0 0" rpy="0 0 0"/>
+          <geometry><box size="0.255 0.134 0.122"/></geometry>
+        </collision>
+        <collision>
+          <origin xyz="0.3 0 0" rpy="${pi/2} 0 0"/>
+          <geometry><cylinder radius="0.0607" length="0.136"/></geometry>
+        </collision>
+      </xacro:unless>
+    </link>
 
     <!-- wrist: a cylinder along the joint_5 axis (y) -->
     <xacro:lfd_arm_link name="${prefix}link_5" use_meshes="${use_meshes}"

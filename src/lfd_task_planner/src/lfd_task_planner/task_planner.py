@@ -12,8 +12,10 @@ from . import error_codes as ec
 from . import free_motion, timing
 from .cartesian import straight_line
 from .grasps import score, shape_grasps
+from .planning_world import PlanningWorld
 from .trajectory import TrajectoryBuilder
-from .transforms import invert
+from .transforms import invert, pose_to_matrix
+from .verify import verify
 
 
 @dataclass
@@ -71,8 +73,10 @@ def _translate(t, dxyz, world=True):
 class TaskPlanner:
     """Plans MTDF tasks for one robot cell."""
 
-    def __init__(self, model, arm, grasp_data, checker, config=None):
-        self.model, self.arm, self.gd, self.checker = model, arm, grasp_data, checker
+    def __init__(self, model, arm, grasp_data, disabled_pairs=(), config=None):
+        self.model, self.arm, self.gd = model, arm, grasp_data
+        self.checker = PlanningWorld(model, disabled_pairs)
+        self.verifier = PlanningWorld(model, disabled_pairs)    # replays plans independently
         self.cfg = config or PlannerConfig()
         self.arm_joints = arm.joint_names
         self.finger_joints = list(grasp_data.joints)
@@ -91,6 +95,7 @@ class TaskPlanner:
         self.vmax_arm = np.array([model.joints[j].velocity for j in self.arm_joints]) * scale
         self.amax_arm = np.full(len(self.arm_joints), self.cfg.acceleration)
         self.vmax_fingers = np.array([min(model.joints[j].velocity, 1.0) for j in self.finger_joints])
+        self.velocity_limits = np.array([model.joints[j].velocity for j in self.joint_names])
         self.amax_fingers = np.full(len(self.finger_joints), self.cfg.gripper_acceleration)
         self.tip_offset = self._fingertip_offset()
 
@@ -177,13 +182,15 @@ class TaskPlanner:
         events = []
         pending = []                 # arm pieces waiting to be timed together
         poses = {k: v.pose.copy() for k, v in objects.items()}
+        targets = []
         count = len(task.keyframes)
         for i in range(0, count, 2):
             pick, place = task.keyframes[i], task.keyframes[i + 1]
             if feedback:
                 feedback(i, count, "pick", f"planning pick of '{pick.object}'")
             obj = objects[pick.object]
-            t_place = origin @ _pose_matrix(place.position, place.orientation)
+            t_place = origin @ pose_to_matrix(place.position, place.orientation)
+            targets.append((place.object, t_place))
             plan = self._plan_pair(pick, place, obj, poses[pick.object], t_place, q_arm, fingers,
                                    deadline, cancelled)
             # time and append: arm motions merge until a gripper action forces a stop
@@ -208,7 +215,20 @@ class TaskPlanner:
                 feedback(i + 1, count, "place", f"placed '{place.object}'")
         self._flush(builder, pending)
         traj = builder.build()
-        return PlanResult(ec.SUCCESS, "ok", traj, events=events)
+        problems = self.verify(traj, events, objects, targets)
+        if problems:
+            raise PlanningFailure(ec.INVALID_MOTION_PLAN, "the planned trajectory failed verification: "
+                                  + "; ".join(problems[:3]))
+        return PlanResult(ec.SUCCESS, f"planned {count} keyframes", traj, events=events)
+
+    def verify(self, traj, events, objects, targets):
+        """Problems of a trajectory replayed against the scene (see verify.py); targets lists
+        (object id, place pose) in the order of the release events."""
+        releases = [e[0] for e in events if e[1] == "detach"]
+        places = dict(zip(releases, targets))
+        self.verifier.set_world(objects)
+        return verify(traj, events, self.model, self.verifier, places, self.velocity_limits,
+                      self.gripper_links, support_distance=self.cfg.support_distance)
 
     def _open(self):
         return np.array(self.gd.pregrasp_posture, dtype=float)
@@ -274,9 +294,13 @@ class TaskPlanner:
         raise PlanningFailure(code, f"keyframe {worst.keyframe} ({what} '{obj.id}'): {worst.why} "
                               f"(all {len(candidates)} grasp candidates failed)", worst.keyframe)
 
-    def _ik(self, target, seed, valid):
-        sols = self.arm.ik(target, link=self.tcp, seed=seed, accept=valid)
-        return sols[0] if sols else None
+    def _iks(self, target, seed, valid, limit=4):
+        """Up to `limit` valid IK solutions for the tcp pose, nearest the seed first."""
+        sols = self.arm.ik(target, link=self.tcp, seed=seed, accept=valid, all_solutions=True)
+        return sols[:limit]
+
+    def _line(self, q, target, valid):
+        return straight_line(self.arm, q, target, self.tcp, self.cfg.cartesian_step, accept=valid)
 
     def _try_grasp(self, cand, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline):
         gd, ck = self.gd, self.checker
@@ -289,48 +313,57 @@ class TaskPlanner:
         t_place_tcp = t_place @ g
         t_preplace = _translate(t_place_tcp, (0.0, 0.0, gd.approach_distance))
         t_retreat = _translate(t_place_tcp, (0.0, 0.0, -gd.retreat_distance), world=False)
-        pick_support = self._supports(obj.id, t_obj)
-        place_support = self._supports(obj.id, t_place)
         grip = {(obj.id, link) for link in self.gripper_links}
-        near_pick = {(obj.id, s) for s in pick_support}
-        near_place = {(obj.id, s) for s in place_support}
-
-        # 1. grasp configuration (fingers open, the object still in the world)
-        valid_open = self._valid(open_f, grip)
-        q_grasp = self._ik(t_grasp, q_cur, valid_open)
-        if q_grasp is None:
-            raise _CandidateFailed(pick.index, "grasp", "no collision-free IK solution for the grasp pose")
-        # 2. with the object in hand: the place configuration (backward propagation)
+        near_pick = {(obj.id, s) for s in self._supports(obj.id, t_obj)}
+        near_place = {(obj.id, s) for s in self._supports(obj.id, t_place)}
         link_to_obj = self.link_to_tcp @ invert(g)
+        valid_open = self._valid(open_f, grip)
+
+        # 1. the pick: grasp configuration, straight approach, and (object in hand) lift
+        grasp_sols = self._iks(t_grasp, q_cur, valid_open)
+        if not grasp_sols:
+            raise _CandidateFailed(pick.index, "grasp", "no collision-free IK solution for the grasp pose")
+        stage = "approach"
+        for q_grasp in grasp_sols:
+            approach = self._line(q_grasp, t_pre, valid_open)
+            if approach is None:
+                continue
+            ck.attach(obj.id, self.attach_link, link_to_obj, touch_links=self.gripper_links)
+            try:
+                lift = self._line(q_grasp, t_lift, self._valid(closed_f, near_pick))
+            finally:
+                ck.detach(obj.id, t_obj)
+            if lift is not None:
+                break
+            stage = "lift"
+        else:
+            why = "no straight approach to the grasp" if stage == "approach" else "no straight lift after the grasp"
+            raise _CandidateFailed(pick.index, stage, why)
+        # 2. the place with the same grasp (backward propagation): descent and retreat
         ck.attach(obj.id, self.attach_link, link_to_obj, touch_links=self.gripper_links)
         try:
             held = self._valid(closed_f, near_place)
-            q_place = self._ik(t_place_tcp, q_grasp, held)
-            if q_place is None:
-                raise _CandidateFailed(place.index, "place",
-                                       "place pose unreachable or in collision with this grasp")
-            descend = straight_line(self.arm, q_place, t_preplace, self.tcp, self.cfg.cartesian_step,
-                                    accept=held)
-            if descend is None:
-                raise _CandidateFailed(place.index, "descend", "no straight descent to the place pose")
-            lift = straight_line(self.arm, q_grasp, t_lift, self.tcp, self.cfg.cartesian_step,
-                                 accept=self._valid(closed_f, near_pick))
-            if lift is None:
-                raise _CandidateFailed(pick.index, "lift", "no straight lift after the grasp")
+            place_sols = self._iks(t_place_tcp, q_grasp, held)
+            descents = [(q, self._line(q, t_preplace, held)) for q in place_sols]
         finally:
             ck.detach(obj.id, t_obj)
-        approach = straight_line(self.arm, q_grasp, t_pre, self.tcp, self.cfg.cartesian_step, accept=valid_open)
-        if approach is None:
-            raise _CandidateFailed(pick.index, "approach", "no straight approach to the grasp")
-        # 3. retreat after release: the object stays at its place pose
+        if not place_sols:
+            raise _CandidateFailed(place.index, "place", "place pose unreachable or in collision with this grasp")
         ck.move_object(obj.id, t_place)
         try:
-            retreat = straight_line(self.arm, q_place, t_retreat, self.tcp, self.cfg.cartesian_step,
-                                    accept=self._valid(open_f, grip))
+            valid_release = self._valid(open_f, grip)
+            for q_place, descend in descents:
+                if descend is None:
+                    continue
+                retreat = self._line(q_place, t_retreat, valid_release)
+                if retreat is not None:
+                    break
+            else:
+                stage = "descend" if all(d is None for _, d in descents) else "retreat"
+                raise _CandidateFailed(place.index, stage, "no straight descent to the place pose"
+                                       if stage == "descend" else "no straight retreat from the place pose")
         finally:
             ck.move_object(obj.id, t_obj)
-        if retreat is None:
-            raise _CandidateFailed(place.index, "retreat", "no straight retreat from the place pose")
         # 4. free motions: to the pre-grasp (object in the world), transport (object in hand)
         budget = min(self.cfg.free_motion_budget, max(0.05, deadline - time.perf_counter()))
         to_pre = free_motion.plan(q_cur, approach[-1], self._valid(fingers_cur), self.arm.chain.lower,
@@ -360,8 +393,4 @@ class TaskPlanner:
             ("arm", "retreat", place, retreat),
         ]
 
-
-def _pose_matrix(position, quaternion):
-    from .transforms import pose_to_matrix
-    return pose_to_matrix(position, quaternion)
 

@@ -20,14 +20,43 @@ def _dedupe(path, eps=1e-9):
     return path[keep]
 
 
-def parameterize(path, vmax, amax, dt=0.02):
-    """Samples (times, q, qd, qdd) of the path at about dt spacing, at rest at both ends;
-    vmax/amax are per-joint limits (positive). A single-point path gives one sample."""
+def corners(path, max_turn=0.35):
+    """Indices of interior points where the path turns by more than max_turn (rad)."""
+    d = np.diff(path, axis=0)
+    n = np.linalg.norm(d, axis=1)
+    out = []
+    for i in range(1, len(d)):
+        if n[i - 1] > 0 and n[i] > 0:
+            c = float(np.dot(d[i - 1], d[i]) / (n[i - 1] * n[i]))
+            if c < np.cos(max_turn):
+                out.append(i)
+    return out
+
+
+def parameterize(path, vmax, amax, dt=0.02, max_turn=0.35):
+    """Samples (times, q, qd, qdd) of the path at about dt spacing, at rest at both ends
+    and at every sharp corner (a spline through a corner loops; stopping there keeps the
+    motion on the path); vmax/amax are per-joint limits (positive)."""
+    path = _dedupe(np.asarray(path, dtype=float))
+    cuts = [0] + corners(path, max_turn) + [len(path) - 1]
+    parts = [_parameterize_smooth(path[a:b + 1], vmax, amax, dt) for a, b in zip(cuts[:-1], cuts[1:])]
+    if len(parts) == 1:
+        return parts[0]
+    ts, q, qd, qdd = [parts[0][0]], [parts[0][1]], [parts[0][2]], [parts[0][3]]
+    for pt, pq, pqd, pqdd in parts[1:]:
+        ts.append(ts[-1][-1] + pt[1:])
+        q.append(pq[1:])
+        qd.append(pqd[1:])
+        qdd.append(pqdd[1:])
+    return np.concatenate(ts), np.concatenate(q), np.concatenate(qd), np.concatenate(qdd)
+
+
+def _parameterize_smooth(path, vmax, amax, dt):
+    """One smooth stretch: TOPP-RA along a clamped spline through the points."""
     import toppra as ta
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 
-    path = _dedupe(np.asarray(path, dtype=float))
     dof = path.shape[1]
     if len(path) == 1:
         z = np.zeros((1, dof))

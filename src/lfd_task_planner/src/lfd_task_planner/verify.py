@@ -28,8 +28,7 @@ def link_radii(model, links):
 
 
 def verify(traj, events, model, world, places, velocity_limits, gripper_links,
-           attached_radius=0.1, max_motion=0.005, support_distance=0.002,
-           place_tolerance=(1e-3, 0.01)):
+           max_motion=0.005, support_distance=0.002, place_tolerance=(1e-3, 0.01)):
     """Problems found (empty when the trajectory is fit to run). `world` is a fresh
     collision world holding the scene's objects at their start poses; `places` maps a
     point index of a detach event to (object id, target pose)."""
@@ -64,8 +63,8 @@ def verify(traj, events, model, world, places, velocity_limits, gripper_links,
                             f"between points, limit {vmax[j]:.4f}")
     if problems:
         return problems
-    problems.extend(_replay(traj, events, model, world, places, gripper_links, attached_radius,
-                            max_motion, support_distance, place_tolerance))
+    problems.extend(_replay(traj, events, model, world, places, gripper_links, max_motion,
+                            support_distance, place_tolerance))
     return problems
 
 
@@ -77,18 +76,22 @@ def _stage_of(traj):
     return stage
 
 
-def _replay(traj, events, model, world, places, gripper_links, attached_radius, max_motion,
-            support_distance, place_tolerance):
+def _replay(traj, events, model, world, places, gripper_links, max_motion, support_distance,
+            place_tolerance):
     problems = []
     names = traj.joint_names
     links = [l for l in model.links if model.links[l].collisions]
     radii = link_radii(model, links)
+    for link in {e[3] for e in events}:      # links that carry objects take part too
+        if link not in radii:
+            links.append(link)
+            radii[link] = 0.0
     tf = model.link_transforms_batch(names, traj.positions)
     stage = _stage_of(traj)
     by_index = {}
     for e in events:
         by_index.setdefault(e[0], []).append(e)
-    held = {}                    # object id -> (link, link_to_object)
+    held = {}                    # object id -> (link, link_to_object, reach from the link origin)
     pick_support = set()
     detaches = sorted(places)
     for k in range(len(traj.times)):
@@ -98,14 +101,14 @@ def _replay(traj, events, model, world, places, gripper_links, attached_radius, 
             worst = 0.0
             for link in links:
                 a, b = tf[link][k - 1], tf[link][k]
-                r = radii[link] + (attached_radius if any(h[0] == link for h in held.values()) else 0.0)
+                r = max([radii[link]] + [h[2] for h in held.values() if h[0] == link])
                 move = np.linalg.norm(b[:3, 3] - a[:3, 3]) + r * rotation_angle_between(a[:3, :3], b[:3, :3])
                 worst = max(worst, move)
             n = max(1, int(np.ceil(worst / max_motion)))
             allowed = set()
             if stage[k] == "lift":
                 allowed |= pick_support
-            elif stage[k] == "place":
+            elif stage[k] in ("place", "release"):
                 nxt = next((d for d in detaches if d >= k), None)
                 if nxt is not None:
                     obj_id, t_target = places[nxt]
@@ -126,11 +129,12 @@ def _replay(traj, events, model, world, places, gripper_links, attached_radius, 
                 continue
             if kind == "attach":
                 t_obj = world.object_pose(obj)
-                held[obj] = (link, invert(t_link) @ t_obj)
+                to_obj = invert(t_link) @ t_obj
+                held[obj] = (link, to_obj, float(np.linalg.norm(to_obj[:3, 3])) + world.bounding_radius(obj))
                 pick_support = {(obj, o) for o in world.objects_near(obj, t_obj, support_distance)}
                 world.attach(obj, link, held[obj][1], touch_links=gripper_links)
             else:
-                _, to_obj = held.pop(obj)
+                _, to_obj, _ = held.pop(obj)
                 t_obj = t_link @ to_obj
                 world.detach(obj, t_obj)
                 target = places.get(k)

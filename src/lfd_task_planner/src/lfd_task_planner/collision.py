@@ -1,0 +1,877 @@
+"""Collision checking of a robot (its links and attached objects) against itself and the
+world objects of a scene, with FCL for the exact test.
+
+Pipeline per configuration: a numba kernel does the forward kinematics of every collision
+element and a conservative broad phase (bounding spheres, then oriented bounding boxes
+by separating axes, or a box-against-half-space test for planes), all for N
+configurations at once; FCL's narrow phase then runs only on the candidate pairs that
+remain, in a Python loop that stops at a configuration's first collision.
+
+Conventions (all poses 4x4 in the model's root frame, normally base_link):
+  shapes  (kind, dims[, pose]) or robot_model.Shape; kind and dims:
+            box (x, y, z); sphere (r,); cylinder (r, length) and cone (r, length), both
+            centred on their origin along z, like URDF (cone apex at +z; note that
+            shape_msgs orders these (height, radius)); mesh (vertices Nx3, triangles Mx3);
+            plane (a, b, c, d): the solid half-space a x + b y + c z + d <= 0, so
+            (0, 0, 1, 0) is a floor at z = 0 (MoveIt also treats planes as half-spaces).
+  objects  a world object has a pose; its shapes' poses are relative to it (pose defaults
+            to the identity, so the shapes' poses are then in the root frame).
+  padding  robot (links and attached objects) against world objects: a pair collides when
+            its distance is below `padding`. Self-collision is not padded.
+"""
+import math
+
+import fcl
+import numpy as np
+from numba import njit
+
+from .robot_model import RobotModelError, Shape
+
+KINDS = ("box", "sphere", "cylinder", "cone", "mesh", "plane")
+_EPS = 1e-9              # broad-phase slack: never let rounding drop a touching pair
+_CHUNK = 2048            # configurations per kernel call in the batch queries
+_TESSELLATION = 64       # sides of the polygon standing in for a cylinder or cone in distances
+_MESH_CACHE = {}         # (resolved filename, scale) -> _Geometry of a link mesh
+
+
+class CollisionError(ValueError):
+    """A shape, object, link or configuration given to the checker cannot be used."""
+
+
+# ----------------------------------------------------------------------------- kernel
+@njit(cache=True)
+def _affine(a, b, out):
+    """out = a @ b for 3x4 affine matrices (rotation | translation)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+        out[i, 3] = a[i, 0] * b[0, 3] + a[i, 1] * b[1, 3] + a[i, 2] * b[2, 3] + a[i, 3]
+
+
+@njit(cache=True)
+def _frames(q, jpre, jaxis, jint, jmo, frames, tmp):
+    """Forward kinematics of the moving frames: frame 0 is the root, frame k+1 the child
+    of movable joint k; jint[k] = (parent frame, prismatic?, column of q or -1)."""
+    for i in range(3):
+        for j in range(4):
+            frames[0, i, j] = 1.0 if i == j else 0.0
+    for k in range(jpre.shape[0]):
+        col = jint[k, 2]
+        v = jmo[k, 1]
+        if col >= 0:
+            v += jmo[k, 0] * q[col]
+        _affine(frames[jint[k, 0]], jpre[k], tmp)
+        x, y, z = jaxis[k, 0], jaxis[k, 1], jaxis[k, 2]
+        out = frames[k + 1]
+        if jint[k, 1] == 1:
+            for i in range(3):
+                for j in range(3):
+                    out[i, j] = tmp[i, j]
+                out[i, 3] = tmp[i, 3] + (tmp[i, 0] * x + tmp[i, 1] * y + tmp[i, 2] * z) * v
+        else:
+            c, s = math.cos(v), math.sin(v)
+            w = 1.0 - c
+            r00, r01, r02 = c + x * x * w, x * y * w - z * s, x * z * w + y * s
+            r10, r11, r12 = y * x * w + z * s, c + y * y * w, y * z * w - x * s
+            r20, r21, r22 = z * x * w - y * s, z * y * w + x * s, c + z * z * w
+            for i in range(3):
+                a0, a1, a2 = tmp[i, 0], tmp[i, 1], tmp[i, 2]
+                out[i, 0] = a0 * r00 + a1 * r10 + a2 * r20
+                out[i, 1] = a0 * r01 + a1 * r11 + a2 * r21
+                out[i, 2] = a0 * r02 + a1 * r12 + a2 * r22
+                out[i, 3] = tmp[i, 3]
+
+
+@njit(cache=True)
+def _obb_overlap(ra, ca, ha, rb, cb, hb, pad, rot, arot):
+    """Separating-axis test of two oriented boxes (rotation columns are the box axes);
+    box a is grown by pad. rot and arot are 3x3 scratch arrays."""
+    d0, d1, d2 = cb[0] - ca[0], cb[1] - ca[1], cb[2] - ca[2]
+    ha0, ha1, ha2 = ha[0] + pad, ha[1] + pad, ha[2] + pad
+    hb0, hb1, hb2 = hb[0], hb[1], hb[2]
+    for i in range(3):
+        for j in range(3):
+            v = ra[0, i] * rb[0, j] + ra[1, i] * rb[1, j] + ra[2, i] * rb[2, j]
+            rot[i, j] = v
+            arot[i, j] = abs(v) + 1e-12
+    t0 = ra[0, 0] * d0 + ra[1, 0] * d1 + ra[2, 0] * d2
+    t1 = ra[0, 1] * d0 + ra[1, 1] * d1 + ra[2, 1] * d2
+    t2 = ra[0, 2] * d0 + ra[1, 2] * d1 + ra[2, 2] * d2
+    # axes of a
+    if abs(t0) > ha0 + hb0 * arot[0, 0] + hb1 * arot[0, 1] + hb2 * arot[0, 2] + _EPS:
+        return False
+    if abs(t1) > ha1 + hb0 * arot[1, 0] + hb1 * arot[1, 1] + hb2 * arot[1, 2] + _EPS:
+        return False
+    if abs(t2) > ha2 + hb0 * arot[2, 0] + hb1 * arot[2, 1] + hb2 * arot[2, 2] + _EPS:
+        return False
+    # axes of b
+    if abs(t0 * rot[0, 0] + t1 * rot[1, 0] + t2 * rot[2, 0]) > \
+            ha0 * arot[0, 0] + ha1 * arot[1, 0] + ha2 * arot[2, 0] + hb0 + _EPS:
+        return False
+    if abs(t0 * rot[0, 1] + t1 * rot[1, 1] + t2 * rot[2, 1]) > \
+            ha0 * arot[0, 1] + ha1 * arot[1, 1] + ha2 * arot[2, 1] + hb1 + _EPS:
+        return False
+    if abs(t0 * rot[0, 2] + t1 * rot[1, 2] + t2 * rot[2, 2]) > \
+            ha0 * arot[0, 2] + ha1 * arot[1, 2] + ha2 * arot[2, 2] + hb2 + _EPS:
+        return False
+    # cross products a_i x b_j
+    t = (t0, t1, t2)
+    h_a = (ha0, ha1, ha2)
+    h_b = (hb0, hb1, hb2)
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            r_a = h_a[i1] * arot[i2, j] + h_a[i2] * arot[i1, j]
+            r_b = h_b[j1] * arot[i, j2] + h_b[j2] * arot[i, j1]
+            if abs(t[i2] * rot[i1, j] - t[i1] * rot[i2, j]) > r_a + r_b + _EPS:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _broad_phase(qs, jpre, jaxis, jint, jmo, el_frame, el_local, el_center, el_half, el_radius,
+                 el_plane, world_box, pairs, pair_pad, poses, flags):
+    """For every configuration: the pose of each robot element (into poses, N x R x 3 x 4)
+    and which element pairs may touch (flags, N x P). Pair (a, b, kind): a is a robot
+    element; kind 0: b is a robot element, 1: b is world element b - R, 2: b is a plane
+    (world element b - R, el_plane = normal, -, offset)."""
+    n_frames = jpre.shape[0] + 1
+    n_robot = el_frame.shape[0]
+    n_all = el_center.shape[0]
+    frames = np.empty((n_frames, 3, 4))
+    tmp = np.empty((3, 4))
+    rot = np.empty((3, 3))
+    arot = np.empty((3, 3))
+    centers = np.empty((n_all, 3))
+    for w in range(n_all - n_robot):
+        for i in range(3):
+            centers[n_robot + w, i] = world_box[w, i, 3]
+    for n in range(qs.shape[0]):
+        _frames(qs[n], jpre, jaxis, jint, jmo, frames, tmp)
+        for e in range(n_robot):
+            g = poses[n, e]
+            _affine(frames[el_frame[e]], el_local[e], g)
+            for i in range(3):
+                centers[e, i] = (g[i, 0] * el_center[e, 0] + g[i, 1] * el_center[e, 1]
+                                 + g[i, 2] * el_center[e, 2] + g[i, 3])
+        for p in range(pairs.shape[0]):
+            a, b, kind = pairs[p, 0], pairs[p, 1], pairs[p, 2]
+            pad = pair_pad[p]
+            ok = False
+            if kind == 2:
+                w = b - n_robot
+                nx, ny, nz = el_plane[w, 0], el_plane[w, 1], el_plane[w, 2]
+                ga = poses[n, a]
+                s = nx * centers[a, 0] + ny * centers[a, 1] + nz * centers[a, 2] - el_plane[w, 4]
+                for i in range(3):
+                    s -= abs(nx * ga[0, i] + ny * ga[1, i] + nz * ga[2, i]) * el_half[a, i]
+                ok = s <= pad + _EPS
+            else:
+                dx = centers[a, 0] - centers[b, 0]
+                dy = centers[a, 1] - centers[b, 1]
+                dz = centers[a, 2] - centers[b, 2]
+                reach = el_radius[a] + el_radius[b] + pad + _EPS
+                if dx * dx + dy * dy + dz * dz <= reach * reach:
+                    if kind == 0:
+                        ok = _obb_overlap(poses[n, a], centers[a], el_half[a], poses[n, b], centers[b],
+                                          el_half[b], pad, rot, arot)
+                    else:
+                        ok = _obb_overlap(poses[n, a], centers[a], el_half[a], world_box[b - n_robot],
+                                          centers[b], el_half[b], pad, rot, arot)
+            flags[n, p] = ok
+
+
+# --------------------------------------------------------------------------- geometry
+class _Geometry:
+    """FCL geometry of one shape plus what the broad phase and distances need: the box
+    bounding it in its own frame (centre, half sizes), a bounding radius about that
+    centre, the vertices of meshes, and (built on first use) the geometry for distances."""
+
+    def __init__(self, kind, fcl_geom, center, half, radius, dims=(), vertices=None, plane=None):
+        self.kind, self.fcl, self.dims = kind, fcl_geom, dims
+        self.center = np.asarray(center, float)
+        self.half = np.asarray(half, float)
+        self.radius = float(radius)
+        self.vertices = vertices
+        self.plane = plane           # (unit normal, offset): solid where n . x <= offset
+        self._proxy = None
+
+    @property
+    def proxy(self):
+        if self._proxy is None:
+            self._proxy = _proxy(self.kind, self.dims) if self.kind in ("box", "cylinder", "cone") else self.fcl
+        return self._proxy
+
+
+def _bvh(vertices, triangles):
+    model = fcl.BVHModel()
+    model.beginModel(len(triangles), len(vertices))
+    model.addSubModel(np.asarray(vertices, float), np.asarray(triangles, np.int64))
+    model.endModel()
+    return model
+
+
+def _proxy(kind, dims):
+    """Triangle mesh standing in for a box (exact) or a cylinder or cone (circumscribed
+    64-gon: distances come out at most 0.12 % of the radius short, never long) in
+    distances to anything but a sphere: FCL's GJK distance between such primitives can be
+    centimetres off when faces are parallel (e.g. 3.16 for two unit boxes 3 apart)."""
+    import trimesh
+    if kind == "box":
+        mesh = trimesh.creation.box(extents=dims)
+    else:
+        r = dims[0] / math.cos(math.pi / _TESSELLATION)
+        if kind == "cylinder":
+            mesh = trimesh.creation.cylinder(radius=r, height=dims[1], sections=_TESSELLATION)
+        else:
+            mesh = trimesh.creation.cone(radius=r, height=dims[1], sections=_TESSELLATION)
+            mesh.apply_translation((0.0, 0.0, -dims[1] / 2.0))
+    return _bvh(mesh.vertices, mesh.faces)
+
+
+def _positive(dims, n, kind):
+    try:
+        vals = tuple(float(d) for d in dims)
+    except (TypeError, ValueError):
+        raise CollisionError(f"{kind}: dimensions {dims!r} are not numbers") from None
+    if len(vals) != n or not all(math.isfinite(v) and v > 0 for v in vals):
+        raise CollisionError(f"{kind} needs {n} positive dimension(s), got {dims!r}")
+    return vals
+
+
+def _mesh_geometry(vertices, triangles, label):
+    v = np.asarray(vertices, float).reshape(-1, 3)
+    t = np.asarray(triangles, np.int64).reshape(-1, 3)
+    if len(v) == 0 or len(t) == 0 or t.min() < 0 or t.max() >= len(v) or not np.isfinite(v).all():
+        raise CollisionError(f"mesh {label}: needs vertices and triangles indexing them")
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    center = (lo + hi) / 2.0
+    radius = float(np.sqrt(((v - center) ** 2).sum(axis=1)).max())
+    return _Geometry("mesh", _bvh(v, t), center, (hi - lo) / 2.0, radius, vertices=v)
+
+
+def make_geometry(kind, dims):
+    """_Geometry of one shape (see the module docstring for kinds and dimensions)."""
+    if kind == "box":
+        x, y, z = _positive(dims, 3, kind)
+        half = np.array([x, y, z]) / 2.0
+        return _Geometry(kind, fcl.Box(x, y, z), (0, 0, 0), half, np.linalg.norm(half), (x, y, z))
+    if kind == "sphere":
+        (r,) = _positive(dims, 1, kind)
+        return _Geometry(kind, fcl.Sphere(r), (0, 0, 0), (r, r, r), r, (r,))
+    if kind in ("cylinder", "cone"):
+        r, length = _positive(dims, 2, kind)
+        geom = fcl.Cylinder(r, length) if kind == "cylinder" else fcl.Cone(r, length)
+        return _Geometry(kind, geom, (0, 0, 0), (r, r, length / 2.0), math.hypot(r, length / 2.0), (r, length))
+    if kind == "mesh":
+        try:
+            vertices, triangles = dims
+        except (TypeError, ValueError):
+            raise CollisionError("mesh dimensions must be (vertices, triangles)") from None
+        return _mesh_geometry(vertices, triangles, "object")
+    if kind == "plane":
+        try:
+            a, b, c, d = (float(v) for v in dims)
+        except (TypeError, ValueError):
+            raise CollisionError(f"plane needs (a, b, c, d), got {dims!r}") from None
+        norm = math.sqrt(a * a + b * b + c * c)
+        if not norm > 0 or not math.isfinite(d):
+            raise CollisionError(f"plane ({a}, {b}, {c}, {d}) has no normal")
+        n, off = np.array([a, b, c]) / norm, -d / norm
+        return _Geometry(kind, fcl.Halfspace(n, off), (0, 0, 0), (0, 0, 0), 0.0, (a, b, c, d), plane=(n, off))
+    raise CollisionError(f"unknown shape kind '{kind}' (known: {', '.join(KINDS)})")
+
+
+def _link_shape_geometry(shape):
+    """_Geometry of a URDF collision shape; meshes are loaded once per file and scale."""
+    if shape.kind != "mesh":
+        return make_geometry(shape.kind, shape.dims)
+    from .robot_model import resolve_uri
+    key = (resolve_uri(shape.filename), tuple(shape.scale))
+    if key not in _MESH_CACHE:
+        mesh = shape.load_mesh()
+        _MESH_CACHE[key] = _mesh_geometry(mesh.vertices, mesh.faces, shape.filename)
+    return _MESH_CACHE[key]
+
+
+def parse_shapes(shapes):
+    """[(kind, dims, pose 4x4)] from tuples (kind, dims[, pose]) or robot_model.Shape."""
+    if isinstance(shapes, Shape) or (isinstance(shapes, tuple) and shapes and isinstance(shapes[0], str)):
+        shapes = [shapes]
+    out = []
+    for s in shapes:
+        if isinstance(s, Shape):
+            if s.kind == "mesh":
+                m = s.load_mesh()
+                out.append(("mesh", (m.vertices, m.faces), np.asarray(s.origin, float)))
+            else:
+                out.append((s.kind, s.dims, np.asarray(s.origin, float)))
+            continue
+        if not isinstance(s, (tuple, list)) or len(s) not in (2, 3):
+            raise CollisionError(f"shape {s!r}: expected (kind, dims[, pose])")
+        pose = np.eye(4) if len(s) == 2 or s[2] is None else _pose(s[2])
+        out.append((str(s[0]), s[1], pose))
+    if not out:
+        raise CollisionError("an object needs at least one shape")
+    return out
+
+
+def _pose(pose):
+    t = np.asarray(pose, float)
+    if t.shape != (4, 4) or not np.isfinite(t).all():
+        raise CollisionError(f"a pose must be a finite 4x4 matrix, got shape {t.shape}")
+    return t
+
+
+# ------------------------------------------------------------------------------ bodies
+class _Element:
+    """One shape of a body: geometry, pose in the body frame, FCL object (and the one
+    for distances, made on first use); `world` is the pose of a world object's shape."""
+
+    def __init__(self, geometry, local):
+        self.geometry, self.local = geometry, np.asarray(local, float)
+        self.obj = fcl.CollisionObject(geometry.fcl, fcl.Transform())
+        self.world = None
+        self._dobj = None
+
+    @property
+    def dobj(self):
+        if self._dobj is None:
+            proxy = self.geometry.proxy
+            self._dobj = self.obj if proxy is self.geometry.fcl else fcl.CollisionObject(proxy, fcl.Transform())
+        return self._dobj
+
+
+class _Body:
+    """A robot link, an attached object (frame = its link) or a world object."""
+
+    def __init__(self, name, kind, elements, link=None, pose=None, touch=()):
+        self.name, self.kind, self.elements = name, kind, elements
+        self.link, self.touch = link, frozenset(touch)
+        self.pose = np.eye(4) if pose is None else pose
+
+
+def _set_pose(obj, t):
+    obj.setRotation(t[:3, :3])
+    obj.setTranslation(t[:3, 3])
+
+
+def _plane_gap(geometry, t, n, off):
+    """Exact signed distance of a convex shape (or a mesh surface) at pose t to the
+    half-space n . x <= off."""
+    r, c = t[:3, :3], t[:3, :3] @ geometry.center + t[:3, 3]
+    kind = geometry.kind
+    if kind == "mesh":
+        return float((geometry.vertices @ (r.T @ n)).min() + n @ t[:3, 3] - off)
+    if kind in ("box", "sphere"):
+        if kind == "sphere":
+            return float(n @ c - off - geometry.radius)
+        return float(n @ c - off - np.abs(r.T @ n) @ geometry.half)
+    radius, half_len = geometry.half[0], geometry.half[2]
+    nz = float(n @ r[:, 2])
+    rim = radius * math.sqrt(max(0.0, 1.0 - nz * nz))
+    if kind == "cylinder":
+        return float(n @ c - off - abs(nz) * half_len - rim)
+    apex = float(n @ c + nz * half_len)
+    return float(min(apex, n @ c - nz * half_len - rim) - off)
+
+
+class _Tables:
+    """Arrays for the kernel, rebuilt when objects, attachments or allowed pairs change."""
+
+
+class _PairSet:
+    """Element pairs to test (a robot element first, kernel kind), their padding and the
+    body pair each belongs to; as arrays for the kernel and lists for the Python loop."""
+
+
+# ----------------------------------------------------------------------------- checker
+class CollisionChecker:
+    """Self- and world-collision checks of one RobotModel.
+
+    disabled_pairs: pairs of names (links or objects) that never count as colliding, as
+    tuples, frozensets or objects with .link1/.link2 (SRDF disabled_collisions). Links
+    without collision geometry take no part. padding: see the module docstring."""
+
+    def __init__(self, model, disabled_pairs=(), padding=0.0):
+        self.model = model
+        self.joint_names = list(model.joint_names)
+        self._col = {n: i for i, n in enumerate(self.joint_names)}
+        self._allowed = set()
+        for p in disabled_pairs:
+            a, b = (p.link1, p.link2) if hasattr(p, "link1") else tuple(p)
+            self._allowed.add(frozenset((a, b)))
+        self._padding = float(padding)
+        self._build_kinematics()
+        self._links = []
+        for name in model.link_order:
+            link = model.links[name]
+            if link.collisions:
+                elements = [_Element(_link_shape_geometry(s), s.origin) for s in link.collisions]
+                self._links.append(_Body(name, "link", elements, link=name))
+        self.collision_links = [b.name for b in self._links]
+        self._world = {}          # id -> _Body
+        self._attached = {}       # id -> _Body
+        self._tables = None
+        self._request = fcl.CollisionRequest()
+        self._distance_request = fcl.DistanceRequest()
+
+    # kinematics -------------------------------------------------------------------
+    def _build_kinematics(self):
+        """Moving frames: root, then the child of each movable joint (fixed joints folded)."""
+        model = self.model
+        self._frame_of = {model.root: 0}
+        pre, axis, ints, mo = [], [], [], []
+        for link in model.link_order[1:]:
+            j = model.parent_joint(link)
+            if not j.movable:
+                continue
+            parent, offset = model.rigidly_attached(j.parent)
+            pre.append((offset @ j.origin)[:3])
+            axis.append(j.axis)
+            if j.mimic is not None:
+                src, mult, off = j.mimic
+                col = self._col.get(src, -1)
+            else:
+                col, mult, off = self._col[j.name], 1.0, 0.0
+            ints.append((self._frame_of[parent], 1 if j.type == "prismatic" else 0, col))
+            mo.append((mult, off))
+            self._frame_of[link] = len(pre)
+        self._jpre = np.array(pre, float).reshape(-1, 3, 4)
+        self._jaxis = np.array(axis, float).reshape(-1, 3)
+        self._jint = np.array(ints, np.int64).reshape(-1, 3)
+        self._jmo = np.array(mo, float).reshape(-1, 2)
+
+    def _link_frame(self, link):
+        """(frame index, fixed transform frame -> link) of a link."""
+        if link not in self.model.links:
+            raise CollisionError(f"unknown link '{link}'")
+        moving, offset = self.model.rigidly_attached(link)
+        return self._frame_of[moving], offset
+
+    def link_poses(self, q, links):
+        """Poses of the given links at q (dict link -> 4x4), by this checker's kinematics."""
+        qs = self._configs(q, single=True)
+        frames = np.empty((len(self._jpre) + 1, 3, 4))
+        _frames(qs[0], self._jpre, self._jaxis, self._jint, self._jmo, frames, np.empty((3, 4)))
+        out = {}
+        for link in links:
+            f, off = self._link_frame(link)
+            t = np.eye(4)
+            t[:3] = frames[f]
+            out[link] = t @ off
+        return out
+
+    # configurations ------------------------------------------------------------------
+    def _configs(self, q, single=False, joint_names=None):
+        """(N, len(joint_names)) float array from an array (model.joint_names order, or
+        the columns named by joint_names, the rest 0) or a dict name -> value."""
+        if isinstance(q, dict):
+            row = np.zeros(len(self.joint_names))
+            for name, v in q.items():
+                if name not in self._col:
+                    raise CollisionError(f"unknown joint '{name}'")
+                row[self._col[name]] = v
+            qs = row[None]
+        else:
+            qs = np.asarray(q, float)
+            if single:
+                if qs.ndim != 1:
+                    raise CollisionError(f"a configuration is a 1-D array, got shape {qs.shape}")
+                qs = qs[None]
+            elif qs.ndim != 2:
+                raise CollisionError(f"configurations are an (N, joints) array, got shape {qs.shape}")
+            if joint_names is not None:
+                full = np.zeros((len(qs), len(self.joint_names)))
+                if qs.shape[1] != len(joint_names):
+                    raise CollisionError(f"{len(joint_names)} joint names but {qs.shape[1]} columns")
+                for i, name in enumerate(joint_names):
+                    if name not in self._col:
+                        raise CollisionError(f"unknown joint '{name}'")
+                    full[:, self._col[name]] = qs[:, i]
+                qs = full
+            elif qs.shape[1] != len(self.joint_names):
+                raise CollisionError(f"expected {len(self.joint_names)} joint values "
+                                     f"({', '.join(self.joint_names)}), got {qs.shape[1]}")
+        if not np.isfinite(qs).all():
+            raise CollisionError("joint values must be finite")
+        return np.ascontiguousarray(qs)
+
+    # allowed collisions -----------------------------------------------------------------
+    def allow(self, a, b, allowed=True):
+        """Let the pair (links or object ids) collide freely, or check it again."""
+        key = frozenset((a, b))
+        if allowed:
+            self._allowed.add(key)
+        else:
+            self._allowed.discard(key)
+        self._tables = None
+
+    def is_allowed(self, a, b):
+        return frozenset((a, b)) in self._allowed
+
+    @property
+    def padding(self):
+        return self._padding
+
+    @padding.setter
+    def padding(self, value):
+        self._padding = float(value)
+        self._tables = None
+
+    # world objects ------------------------------------------------------------------------
+    def _elements(self, shapes, allow_planes=True):
+        elements = []
+        for kind, dims, pose in parse_shapes(shapes):
+            if kind == "plane" and not allow_planes:
+                raise CollisionError("a plane cannot be attached to the robot")
+            elements.append(_Element(make_geometry(kind, dims), pose))
+        return elements
+
+    def _check_new_id(self, oid):
+        if not isinstance(oid, str) or not oid:
+            raise CollisionError(f"object ids are non-empty strings, got {oid!r}")
+        if oid in self.model.links:
+            raise CollisionError(f"object id '{oid}' is the name of a robot link")
+
+    def set_object(self, oid, shapes, pose=None):
+        """Add or replace world object `oid` (an attached object of that id is dropped)."""
+        self._check_new_id(oid)
+        body = _Body(oid, "world", self._elements(shapes), pose=np.eye(4) if pose is None else _pose(pose))
+        self._attached.pop(oid, None)
+        self._world[oid] = body
+        self._place(body)
+        self._tables = None
+
+    def add_box(self, oid, size, pose=None):
+        """Shorthand: world object `oid` = one box of `size` at `pose`."""
+        self.set_object(oid, [("box", size, np.eye(4))], pose)
+
+    def _place(self, body):
+        for el in body.elements:
+            el.world = body.pose @ el.local
+            _set_pose(el.obj, el.world)
+
+    def move_object(self, oid, pose):
+        """New pose of world object `oid` (its shapes keep their poses relative to it)."""
+        body = self._world_body(oid)
+        body.pose = _pose(pose)
+        self._place(body)
+        self._tables = None
+
+    def object_pose(self, oid):
+        return self._world_body(oid).pose.copy()
+
+    def _world_body(self, oid):
+        if oid not in self._world:
+            raise CollisionError(f"no world object '{oid}'")
+        return self._world[oid]
+
+    def remove_object(self, oid):
+        """Remove a world or an attached object."""
+        if self._world.pop(oid, None) is None and self._attached.pop(oid, None) is None:
+            raise CollisionError(f"no object '{oid}'")
+        self._tables = None
+
+    def clear_objects(self):
+        """Remove every world and attached object."""
+        self._world.clear()
+        self._attached.clear()
+        self._tables = None
+
+    @property
+    def objects(self):
+        return sorted(self._world)
+
+    @property
+    def attached_objects(self):
+        return sorted(self._attached)
+
+    # attached objects ---------------------------------------------------------------------
+    def attach(self, oid, link, shapes=None, touch_links=(), q=None):
+        """Attach object `oid` to `link`: shapes with poses in the link frame, or (shapes
+        None) the world object `oid` taken from the world at configuration q, keeping its
+        pose relative to the link. It never collides with `link` or `touch_links`."""
+        self._link_frame(link)
+        for t in touch_links:
+            if t not in self.model.links:
+                raise CollisionError(f"touch link '{t}' is not a robot link")
+        if shapes is None:
+            body = self._world_body(oid)
+            if q is None:
+                raise CollisionError(f"attaching world object '{oid}' needs the configuration q")
+            if any(el.geometry.kind == "plane" for el in body.elements):
+                raise CollisionError("a plane cannot be attached to the robot")
+            to_link = np.linalg.inv(self.link_poses(q, [link])[link]) @ body.pose
+            elements = [_Element(el.geometry, to_link @ el.local) for el in body.elements]
+        else:
+            self._check_new_id(oid)
+            elements = self._elements(shapes, allow_planes=False)
+        self._world.pop(oid, None)
+        self._attached[oid] = _Body(oid, "attached", elements, link=link, touch=touch_links)
+        self._tables = None
+
+    def detach(self, oid, q):
+        """Put attached object `oid` back into the world at its pose at configuration q
+        (MoveIt's semantics; remove_object drops it instead). Returns that pose."""
+        if oid not in self._attached:
+            raise CollisionError(f"no attached object '{oid}'")
+        body = self._attached.pop(oid)
+        pose = self.link_poses(q, [body.link])[body.link]
+        world = _Body(oid, "world", [_Element(el.geometry, el.local) for el in body.elements], pose=pose)
+        self._world[oid] = world
+        self._place(world)
+        self._tables = None
+        return pose.copy()
+
+    # tables ---------------------------------------------------------------------------------
+    def _robot_bodies(self):
+        return self._links + [self._attached[k] for k in sorted(self._attached)]
+
+    def _build(self):
+        """Element arrays for the kernel and the pair list of the allowed-collision rules."""
+        tb = _Tables()
+        robot, world = self._robot_bodies(), [self._world[k] for k in sorted(self._world)]
+        tb.bodies = robot + world
+        tb.elements, tb.owner = [], []
+        frame, local, center, half, radius = [], [], [], [], []
+        for bi, body in enumerate(robot):
+            f, off = self._link_frame(body.link)
+            for el in body.elements:
+                tb.elements.append(el)
+                tb.owner.append(bi)
+                frame.append(f)
+                local.append((off @ el.local)[:3])
+        tb.n_robot = len(tb.elements)
+        world_box, plane = [], []
+        for bi, body in enumerate(world, start=len(robot)):
+            for el in body.elements:
+                tb.elements.append(el)
+                tb.owner.append(bi)
+                t = body.pose @ el.local
+                g = el.geometry
+                box = t.copy()
+                box[:3, 3] = t[:3, :3] @ g.center + t[:3, 3]
+                world_box.append(box[:3])
+                if g.plane is not None:
+                    n = t[:3, :3] @ g.plane[0]
+                    plane.append((n[0], n[1], n[2], 1.0, g.plane[1] + n @ t[:3, 3]))
+                else:
+                    plane.append((0.0, 0.0, 0.0, 0.0, 0.0))
+        for el in tb.elements:
+            center.append(el.geometry.center)
+            half.append(el.geometry.half)
+            radius.append(el.geometry.radius)
+        tb.el_frame = np.array(frame, np.int64)
+        tb.el_local = np.array(local, float).reshape(-1, 3, 4)
+        tb.el_center = np.array(center, float).reshape(-1, 3)
+        tb.el_half = np.array(half, float).reshape(-1, 3)
+        tb.el_radius = np.array(radius, float)
+        tb.world_box = np.array(world_box, float).reshape(-1, 3, 4)
+        tb.el_plane = np.array(plane, float).reshape(-1, 5)
+        tb.check = self._pairs(tb, self._checked_body_pairs(tb))
+        self._tables = tb
+        return tb
+
+    def _checked_body_pairs(self, tb):
+        """Body index pairs the rules check: robot-world always, robot-robot unless the
+        pair is allowed, an object is on its own link or touch links, or it is one body."""
+        out = []
+        n_robot_bodies = len(self._robot_bodies())
+        for i in range(n_robot_bodies):
+            a = tb.bodies[i]
+            for j in range(i + 1, len(tb.bodies)):
+                b = tb.bodies[j]
+                if frozenset((a.name, b.name)) in self._allowed:
+                    continue
+                if j < n_robot_bodies and not self._may_touch(a, b):
+                    continue
+                out.append((i, j))
+        return out
+
+    @staticmethod
+    def _may_touch(a, b):
+        for x, y in ((a, b), (b, a)):
+            if x.kind == "attached" and y.kind == "link" and (y.name == x.link or y.name in x.touch):
+                return False
+        return True
+
+    def _pairs(self, tb, body_pairs):
+        """Element pairs of the body pairs, the robot element first; with the pair's
+        padding and which body pair (column) it belongs to."""
+        by_body = {}
+        for e, bi in enumerate(tb.owner):
+            by_body.setdefault(bi, []).append(e)
+        pairs, pad, col = [], [], []
+        for k, (i, j) in enumerate(body_pairs):
+            world = tb.bodies[j].kind == "world" or tb.bodies[i].kind == "world"
+            for ea in by_body.get(i, ()):
+                for eb in by_body.get(j, ()):
+                    a, b = (ea, eb) if ea < tb.n_robot else (eb, ea)
+                    kind = 0 if b < tb.n_robot else (2 if tb.el_plane[b - tb.n_robot, 3] else 1)
+                    pairs.append((a, b, kind))
+                    pad.append(self._padding if world else 0.0)
+                    col.append(k)
+        ps = _PairSet()
+        ps.body_pairs = body_pairs
+        ps.pairs = np.array(pairs, np.int64).reshape(-1, 3)
+        ps.pad = np.array(pad, float)
+        ps.col = np.array(col, np.int64)
+        ps.a, ps.b = ps.pairs[:, 0].tolist(), ps.pairs[:, 1].tolist()
+        ps.padl, ps.coll = ps.pad.tolist(), ps.col.tolist()
+        return ps
+
+    def _table(self):
+        return self._tables if self._tables is not None else self._build()
+
+    # core --------------------------------------------------------------------------------
+    def _broad(self, tb, qs, ps):
+        n = len(qs)
+        poses = np.empty((n, tb.n_robot, 3, 4))
+        flags = np.empty((n, len(ps.pairs)), np.bool_)
+        if len(ps.pairs) or tb.n_robot:
+            _broad_phase(qs, self._jpre, self._jaxis, self._jint, self._jmo, tb.el_frame, tb.el_local,
+                         tb.el_center, tb.el_half, tb.el_radius, tb.el_plane, tb.world_box,
+                         ps.pairs, ps.pad, poses, flags)
+        return poses, flags
+
+    def _touching(self, tb, poses, n, a, b, pad):
+        """FCL narrow phase of element pair (a, b) at configuration n; with padding, a
+        pair closer than pad also counts."""
+        ea, eb = tb.elements[a], tb.elements[b]
+        _set_pose(ea.obj, poses[n, a])
+        if b < tb.n_robot:
+            _set_pose(eb.obj, poses[n, b])
+        if fcl.collide(ea.obj, eb.obj, self._request):
+            return True
+        if pad > 0.0:
+            return self._gap(tb, poses, n, a, b) < pad
+        return False
+
+    def _gap(self, tb, poses, n, a, b):
+        """Distance between elements a and b (0 when they touch) at configuration n."""
+        ea, eb = tb.elements[a], tb.elements[b]
+        ta = np.eye(4)
+        ta[:3] = poses[n, a]
+        if eb.geometry.plane is not None:
+            w = tb.el_plane[b - tb.n_robot]
+            return max(0.0, _plane_gap(ea.geometry, ta, w[:3], w[4]))
+        _set_pose(ea.obj, ta)
+        if b < tb.n_robot:
+            _set_pose(eb.obj, poses[n, b])
+        if fcl.collide(ea.obj, eb.obj, self._request):
+            return 0.0
+        if ea.geometry.kind == "sphere" or eb.geometry.kind == "sphere":
+            oa, ob = ea.obj, eb.obj            # FCL's sphere distances are exact
+        else:
+            oa, ob = ea.dobj, eb.dobj
+            _set_pose(oa, ta)
+            _set_pose(ob, poses[n, b] if b < tb.n_robot else eb.world)
+        return max(0.0, float(fcl.distance(oa, ob, self._distance_request)))
+
+    def _evaluate(self, qs, ps, per_pair):
+        """(N,) any-collision flags, or (N, body pairs) flags with per_pair."""
+        tb = self._table()
+        out = np.zeros((len(qs), len(ps.body_pairs)) if per_pair else len(qs), bool)
+        for start in range(0, len(qs), _CHUNK):
+            chunk = qs[start:start + _CHUNK]
+            poses, flags = self._broad(tb, chunk, ps)
+            cand_n, cand_p = np.nonzero(flags)
+            if not len(cand_n):
+                continue
+            hit = out[start:start + len(chunk)]
+            a_of, b_of, pad_of, col_of = ps.a, ps.b, ps.padl, ps.coll
+            touching = self._touching
+            if per_pair:
+                for n, p in zip(cand_n.tolist(), cand_p.tolist()):
+                    c = col_of[p]
+                    if not hit[n, c] and touching(tb, poses, n, a_of[p], b_of[p], pad_of[p]):
+                        hit[n, c] = True
+            else:
+                for n, p in zip(cand_n.tolist(), cand_p.tolist()):
+                    if not hit[n] and touching(tb, poses, n, a_of[p], b_of[p], pad_of[p]):
+                        hit[n] = True
+        return out
+
+    # queries -----------------------------------------------------------------------------
+    def in_collision(self, q):
+        """True when configuration q (array over joint_names, or dict name -> value)
+        collides with itself or the world (allowed pairs and padding applied)."""
+        tb = self._table()
+        qs = self._configs(q, single=True)
+        ps = tb.check
+        poses, flags = self._broad(tb, qs, ps)
+        row = flags[0]
+        if not row.any():
+            return False
+        for p in np.flatnonzero(row).tolist():
+            if self._touching(tb, poses, 0, ps.a[p], ps.b[p], ps.padl[p]):
+                return True
+        return False
+
+    def in_collision_batch(self, qs, joint_names=None):
+        """(N,) bool for an (N, joints) array (columns joint_names, default all joints)."""
+        qs = self._configs(qs, joint_names=joint_names)
+        return self._evaluate(qs, self._table().check, per_pair=False)
+
+    def contacts(self, q):
+        """Colliding (name_a, name_b) pairs at configuration q, the robot side first."""
+        tb = self._table()
+        hit = self._evaluate(self._configs(q, single=True), tb.check, per_pair=True)[0]
+        return [(tb.bodies[i].name, tb.bodies[j].name)
+                for (i, j), h in zip(tb.check.body_pairs, hit) if h]
+
+    def pair_collisions_batch(self, qs, pairs, joint_names=None):
+        """(N, len(pairs)) bool: whether each named pair (links or objects) collides in
+        each configuration, ignoring the allowed pairs (for computing them). No padding."""
+        tb = self._table()
+        index = {b.name: i for i, b in enumerate(tb.bodies)}
+        body_pairs = []
+        for a, b in pairs:
+            for name in (a, b):
+                if name not in index:
+                    raise CollisionError(f"'{name}' is neither a link with geometry nor an object")
+            i, j = sorted((index[a], index[b]))
+            if i == j or tb.bodies[i].kind == "world":
+                raise CollisionError(f"pair ({a}, {b}) needs a robot body and another body")
+            body_pairs.append((i, j))
+        saved, self._padding = self._padding, 0.0
+        try:
+            ps = self._pairs(tb, body_pairs)
+        finally:
+            self._padding = saved
+        return self._evaluate(self._configs(qs, joint_names=joint_names), ps, per_pair=True)
+
+    def min_distance(self, q, self_collision=False):
+        """(distance, (name_a, name_b)) of the closest robot-world pair at q, minus the
+        padding; with self_collision also the checked robot-robot pairs (unpadded).
+        0 (or -padding) when in contact; (inf, None) when nothing is checked."""
+        tb = self._table()
+        ps = tb.check
+        qs = self._configs(q, single=True)
+        poses, _ = self._broad(tb, qs, ps)
+        n_robot = tb.n_robot
+        centers = np.einsum("eij,ej->ei", poses[0, :, :, :3], tb.el_center[:n_robot]) + poses[0, :, :, 3]
+        lower = []
+        for p, (a, b) in enumerate(zip(ps.a, ps.b)):
+            world = b >= n_robot
+            if not world and not self_collision:
+                continue
+            if world and tb.el_plane[b - n_robot, 3] != 0.0:
+                bound = -np.inf
+            else:
+                cb = centers[b] if not world else tb.world_box[b - n_robot, :, 3]
+                bound = float(np.linalg.norm(centers[a] - cb)) - tb.el_radius[a] - tb.el_radius[b]
+            lower.append((bound - ps.padl[p], p))
+        best, best_pair = math.inf, None
+        for bound, p in sorted(lower):
+            if bound >= best:
+                break
+            d = self._gap(tb, poses, 0, ps.a[p], ps.b[p]) - ps.padl[p]
+            if d < best:
+                best, best_pair = d, p
+        if best_pair is None:
+            return math.inf, None
+        i, j = ps.body_pairs[ps.coll[best_pair]]
+        return best, (tb.bodies[i].name, tb.bodies[j].name)
