@@ -34,9 +34,11 @@ def segment_free(a, b, is_valid, max_step):
     return all(is_valid(pts[i]) for i in order)
 
 
-def plan(q_start, q_goal, is_valid, lower, upper, budget=1.0, max_step=0.05, simplify=True):
+def plan(q_start, q_goal, is_valid, lower, upper, budget=1.0, max_step=0.05, simplify=True,
+         cancelled=None, slice_s=0.1):
     """Joint path (K, dof) from q_start to q_goal whose every max_step-spaced configuration
-    is valid, or None when none was found within `budget` seconds."""
+    is valid, or None when none was found within `budget` seconds or `cancelled()` turned
+    true (checked every slice_s seconds; the planner keeps its tree between slices)."""
     q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
     if segment_free(q_start, q_goal, is_valid, max_step):
         return np.array([q_start, q_goal])
@@ -62,13 +64,14 @@ def plan(q_start, q_goal, is_valid, lower, upper, budget=1.0, max_step=0.05, sim
     setup.setStartAndGoalStates(start, goal)
     setup.setPlanner(og.RRTConnect(si))
     t0 = time.perf_counter()
-    status = setup.solve(float(budget))
-    if not setup.haveExactSolutionPath():
-        return None
+    while not setup.haveExactSolutionPath():
+        left = budget - (time.perf_counter() - t0)
+        if left <= 0 or (cancelled is not None and cancelled()):
+            return None
+        setup.solve(float(min(slice_s, left)))
     if simplify:
-        setup.simplifySolution(max(0.01, budget - (time.perf_counter() - t0)))
+        setup.simplifySolution(max(0.01, min(0.2, budget - (time.perf_counter() - t0))))
     path = setup.getSolutionPath()
     pts = np.array([[path.getState(k)[i] for i in range(dof)] for k in range(path.getStateCount())])
-    del status
     pts[0], pts[-1] = q_start, q_goal
     return pts

@@ -283,7 +283,8 @@ class TaskPlanner:
         for cand in candidates:
             self._deadline_check(deadline, cancelled, pick.index)
             try:
-                return self._try_grasp(cand, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline)
+                return self._try_grasp(cand, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline,
+                                       cancelled)
             except _CandidateFailed as f:
                 failures.append(f)
         # the furthest stage reached tells the user most
@@ -302,7 +303,7 @@ class TaskPlanner:
     def _line(self, q, target, valid):
         return straight_line(self.arm, q, target, self.tcp, self.cfg.cartesian_step, accept=valid)
 
-    def _try_grasp(self, cand, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline):
+    def _try_grasp(self, cand, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline, cancelled=None):
         gd, ck = self.gd, self.checker
         g = cand.tcp_in_object
         open_f = self._open()
@@ -367,7 +368,7 @@ class TaskPlanner:
         # 4. free motions: to the pre-grasp (object in the world), transport (object in hand)
         budget = min(self.cfg.free_motion_budget, max(0.05, deadline - time.perf_counter()))
         to_pre = free_motion.plan(q_cur, approach[-1], self._valid(fingers_cur), self.arm.chain.lower,
-                                  self.arm.chain.upper, budget, self.cfg.joint_step)
+                                  self.arm.chain.upper, budget, self.cfg.joint_step, cancelled=cancelled)
         if to_pre is None:
             raise _CandidateFailed(pick.index, "move_to_pregrasp", f"no collision-free path to the "
                                    f"pre-grasp within {budget:.2f} s")
@@ -375,7 +376,8 @@ class TaskPlanner:
         try:
             budget = min(self.cfg.free_motion_budget, max(0.05, deadline - time.perf_counter()))
             transport = free_motion.plan(lift[-1], descend[-1], self._valid(closed_f), self.arm.chain.lower,
-                                         self.arm.chain.upper, budget, self.cfg.joint_step)
+                                         self.arm.chain.upper, budget, self.cfg.joint_step,
+                                         cancelled=cancelled)
         finally:
             ck.detach(obj.id, t_obj)
         if transport is None:

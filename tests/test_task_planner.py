@@ -1,0 +1,172 @@
+"""The task planner core (no master): the use case for both cells, failures that name the
+keyframe, and verification that rejects corrupted trajectories."""
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lfd_demo import usecase
+from lfd_task_planner import error_codes as ec
+from lfd_task_planner import mtdf
+from lfd_task_planner.task_planner import WorldObject
+from lfd_task_planner.transforms import invert, pose_to_matrix, rotation_angle_between
+
+REPO = Path(__file__).resolve().parents[1]
+TASK_TEXT = (REPO / "tests/data/usecase_task.mtdf.yaml").read_text()
+
+
+@pytest.fixture(scope="module", params=usecase.CELLS)
+def planned(request):
+    planner = usecase.planner(request.param)
+    objects, origin = usecase.workcell()
+    task = mtdf.parse(TASK_TEXT, scene_objects=set(objects))
+    start = {j: 0.0 for j in planner.model.joint_names}
+    result = planner.plan(task, objects, origin, start, budget=30.0)
+    return request.param, planner, objects, origin, task, result
+
+
+def replay_object_poses(planner, objects, traj):
+    """Where each box ends when the trajectory is replayed: a box is taken by the hand when
+    a 'close' stage ends near it and put down when 'release' ends (from the points and
+    the URDF only, not from the planner's own bookkeeping)."""
+    model, tcp = planner.model, planner.tcp
+    poses = {k: v.pose.copy() for k, v in objects.items()}
+    held = None
+    for seg in traj.segments:
+        if seg.stage not in ("close", "release"):
+            continue
+        q = dict(zip(traj.joint_names, traj.positions[seg.last_point]))
+        t_tcp = model.link_transforms(q)[tcp]
+        if seg.stage == "close":
+            oid = seg.object_id
+            assert np.linalg.norm(poses[oid][:3, 3] - t_tcp[:3, 3]) < 0.05, f"hand not at {oid}"
+            held = (oid, invert(t_tcp) @ poses[oid])
+        else:
+            oid, tcp_to_obj = held
+            poses[oid] = t_tcp @ tcp_to_obj
+            held = None
+    return poses
+
+
+def test_use_case_plans_and_boxes_end_stacked(planned):
+    cell, planner, objects, origin, task, result = planned
+    assert result.code == ec.SUCCESS, result.message
+    traj = result.trajectory
+    assert traj.joint_names[-2:] == ["joint_left_finger", "joint_right_finger"]
+    assert np.all(np.diff(traj.times) > 0)
+    assert traj.velocities.shape == traj.positions.shape == traj.accelerations.shape
+    # every keyframe has its stages, in order
+    stages = [(s.keyframe_index, s.stage) for s in traj.segments]
+    for i in range(0, 8, 2):
+        picked = [st for k, st in stages if k == i]
+        placed = [st for k, st in stages if k == i + 1]
+        assert picked == ["move_to_pregrasp", "open", "approach", "close", "lift"], picked
+        assert placed == ["transport", "place", "release", "retreat"], placed
+    ends = replay_object_poses(planner, objects, traj)
+    for kf in task.keyframes[1::2]:
+        target = origin @ pose_to_matrix(kf.position, kf.orientation)
+        assert np.linalg.norm(ends[kf.object][:3, 3] - target[:3, 3]) < 1e-3, (cell, kf.object)
+        assert rotation_angle_between(ends[kf.object][:3, :3], target[:3, :3]) < 0.01
+    heights = [ends[o][2, 3] for o in ("blue_box", "yellow_box", "red_box", "green_box")]
+    assert heights == sorted(heights)
+
+
+def test_trajectory_within_limits(planned):
+    _, planner, _, _, _, result = planned
+    traj = result.trajectory
+    lo, hi = planner.model.limits(traj.joint_names)
+    assert np.all(traj.positions >= lo - 1e-9) and np.all(traj.positions <= hi + 1e-9)
+    assert np.all(np.abs(traj.velocities) <= planner.velocity_limits * (1 + 1e-6))
+
+
+def _problems(planner, objects, origin, task, result, traj):
+    targets = [(kf.object, origin @ pose_to_matrix(kf.position, kf.orientation)) for kf in task.keyframes[1::2]]
+    return planner.verify(traj, result.events, objects, targets)
+
+
+def test_verification_passes_the_plan_and_rejects_corruptions(planned):
+    _, planner, objects, origin, task, result = planned
+    good = result.trajectory
+    assert _problems(planner, objects, origin, task, result, good) == []
+
+    # a point pushed down into the table
+    bad = copy.deepcopy(good)
+    k = next(s for s in good.segments if s.stage == "transport").first_point + 3
+    bad.positions[k, 1] += 1.2
+    bad.positions[k, 2] += 1.0
+    problems = _problems(planner, objects, origin, task, result, bad)
+    assert problems, "a jump must be caught"
+    # a velocity beyond the URDF limit
+    bad = copy.deepcopy(good)
+    bad.velocities[k, 0] = planner.velocity_limits[0] * 1.5
+    assert any("velocity" in p for p in _problems(planner, objects, origin, task, result, bad))
+    # time running backwards
+    bad = copy.deepcopy(good)
+    bad.times[k] = bad.times[k - 1]
+    assert any("strictly increasing" in p for p in _problems(planner, objects, origin, task, result, bad))
+    # the last box released 5 mm off its place pose (the whole last retreat shifted)
+    bad = copy.deepcopy(good)
+    release = [s for s in good.segments if s.stage == "release"][-1]
+    place = [s for s in good.segments if s.stage == "place"][-1]
+    bad.positions[place.first_point:release.last_point + 1, 0] += 0.01
+    problems = _problems(planner, objects, origin, task, result, bad)
+    assert any("from its place pose" in p for p in problems) or any("collision" in p for p in problems), problems
+    # joints outside their limits
+    bad = copy.deepcopy(good)
+    bad.positions[k, 0] = planner.model.joints[bad.joint_names[0]].upper + 0.1
+    assert any("outside" in p for p in _problems(planner, objects, origin, task, result, bad))
+
+
+def _task(place_position, obj="blue_box"):
+    return mtdf.parse(f"""
+object_descriptors: [{obj}]
+keyframes:
+- {{type: pick, object_descriptor: {obj}}}
+- {{type: place, object_descriptor: {obj}, place_pose: {{position: {list(place_position)}, orientation: [0, 0, 0, 1]}}}}
+""")
+
+
+def test_unreachable_place_names_the_keyframe():
+    planner = usecase.planner("gp8")
+    objects, origin = usecase.workcell()
+    result = planner.plan(_task([2.5, 0.0, 0.0237]), objects, np.eye(4), {}, budget=10.0)
+    assert result.code == ec.NO_IK_SOLUTION
+    assert result.failed_keyframe == 1 and result.trajectory is None
+    assert result.message.startswith("keyframe 1 (place 'blue_box'): place pose unreachable")
+
+
+def test_place_blocked_by_an_obstacle():
+    planner = usecase.planner("gp8")
+    objects, origin = usecase.workcell()
+    spot = origin @ pose_to_matrix([0.321, -0.534, 0.0237], [0, 0, 0, 1])
+    block = np.eye(4)
+    block[:3, 3] = spot[:3, 3] + [0, 0, 0.04]
+    objects["crate"] = WorldObject("crate", block, [("box", (0.12, 0.12, 0.12), np.eye(4))])
+    result = planner.plan(_task([0.321, -0.534, 0.0237]), objects, origin, {}, budget=10.0)
+    assert result.code != ec.SUCCESS and result.trajectory is None
+    assert result.failed_keyframe == 1, result.message
+    assert "place" in result.message
+
+
+def test_box_too_wide_for_the_gripper():
+    planner = usecase.planner("irb1600")
+    objects, origin = usecase.workcell()
+    objects["blue_box"].shapes = [("box", (0.08, 0.09, 0.0474), np.eye(4))]
+    result = planner.plan(_task([0.321, -0.534, 0.0237]), objects, origin, {}, budget=5.0)
+    assert result.code == ec.PLANNING_FAILED and result.failed_keyframe == 0
+    assert "no grasp of 'blue_box' fits the gripper" in result.message
+
+
+def test_start_state_in_collision_and_cancel():
+    planner = usecase.planner("gp8")
+    objects, origin = usecase.workcell()
+    inside = np.eye(4)
+    inside[:3, 3] = (0.0, 0.0, 0.5)
+    objects["post"] = WorldObject("post", inside, [("box", (0.3, 0.3, 0.4), np.eye(4))])
+    result = planner.plan(_task([0.321, -0.534, 0.0237]), objects, origin, {}, budget=5.0)
+    assert result.code == ec.START_STATE_IN_COLLISION and "post" in result.message
+    del objects["post"]
+    result = planner.plan(_task([0.321, -0.534, 0.0237]), objects, origin, {}, budget=5.0,
+                          cancelled=lambda: True)
+    assert result.code == ec.PREEMPTED and result.trajectory is None
