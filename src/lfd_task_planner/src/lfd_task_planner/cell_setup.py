@@ -11,7 +11,7 @@ from .robot_model import RobotModelError
 from .srdf import DisabledCollision, EndEffector, Group, Srdf
 
 ALWAYS_FRACTION = 0.95
-DEFAULT_SAMPLES = 100000   # MSA uses 10000; see classify_pairs for why more
+DEFAULT_SAMPLES = 100000   # MSA uses 10000; classify_pairs says why more
 _CHUNK = 1000
 
 
@@ -110,7 +110,14 @@ def random_configurations(model, n, rng):
 def classify_pairs(checker, model, samples, seed, always_fraction=ALWAYS_FRACTION):
     """{frozenset pair: reason} for the link pairs that need no checking, in the order
     Adjacent, Default, Always (colliding in >= always_fraction of the samples), Never
-    (colliding in none). Sampling stops for a pair once neither can apply any more."""
+    (colliding in none). Sampling stops for a pair once neither can apply any more, so
+    only never-colliding pairs see every sample, and the broad phase rejects most of them.
+
+    Why 100000 samples by default, not MSA's 10000: the rarest colliding pair of these
+    cells (GP8 upper arm against the tool plate) collides in 1.7e-4 of the samples;
+    10000 samples miss it with probability exp(-1.7) = 19 %, so the answer would depend
+    on the seed; 100000 miss it with 4e-8, and every cell (primitives and real meshes)
+    gives the same pairs for seeds 0-2 and at 1e6 samples, in about a second."""
     links = checker.collision_links
     order = {name: i for i, name in enumerate(links)}
     candidates = [(a, b) for i, a in enumerate(links) for b in links[i + 1:]]
@@ -166,6 +173,8 @@ def kinematics_config(model, base, tip):
 def generate(model, base="base_link", tip="tool0", samples=DEFAULT_SAMPLES, seed=0,
              always_fraction=ALWAYS_FRACTION):
     """(Srdf, kinematics dict) of a robot model; deterministic for a given seed."""
+    if int(samples) < 1:
+        raise CellSetupError(f"samples must be at least 1, got {samples}")
     group_list, ends = groups(model, base, tip)
     checker = CollisionChecker(model)
     reasons = classify_pairs(checker, model, int(samples), seed, always_fraction)

@@ -1,0 +1,163 @@
+"""The real task_planner_node (rosrun) against the real scene server: the use case for both
+cells through the service, every kind of bad request, an obstacle added through
+apply_planning_scene, and the action with feedback and cancel."""
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lfd_demo import usecase
+from lfd_task_planner.robot_model import expand_xacro
+
+REPO = Path(__file__).resolve().parents[1]
+TASK_TEXT = (REPO / "tests/data/usecase_task.mtdf.yaml").read_text()
+WORKCELL = "package://lfd_scene_sync/scenes/usecase_workcell.yaml"
+
+
+@pytest.fixture(scope="module")
+def descriptions():
+    out = {}
+    for cell in usecase.CELLS:
+        xacro, srdf, grasp = usecase.cell_paths(cell)
+        out[cell] = (expand_xacro(xacro), srdf.read_text(), str(grasp))
+    return out
+
+
+@pytest.fixture
+def cell_nodes(rosrun, rospy_client, descriptions):
+    from lfd_msgs.srv import ApplyPlanningScene, TaskPlanning
+
+    def start(cell):
+        urdf, srdf, grasp = descriptions[cell]
+        rospy_client.set_param(f"/{cell}/robot_description", urdf)
+        rospy_client.set_param(f"/{cell}/robot_description_semantic", srdf)
+        scene = rosrun("lfd_scene_sync", "scene_server_node", f"__ns:=/{cell}", f"_scene_file:={WORKCELL}",
+                       name=f"scene_{cell}")
+        planner = rosrun("lfd_task_planner", "task_planner_node", f"__ns:=/{cell}", f"_grasp_data:={grasp}",
+                         name=f"planner_{cell}")
+        scene.wait_for_service(f"/{cell}/get_planning_scene", timeout=60)
+        planner.wait_for_service(f"/{cell}/compute_motion_plan_from_task", timeout=120)
+        return (planner, rospy_client.ServiceProxy(f"/{cell}/compute_motion_plan_from_task", TaskPlanning),
+                rospy_client.ServiceProxy(f"/{cell}/apply_planning_scene", ApplyPlanningScene))
+
+    return start
+
+
+def origin_msg(position=(0.309, 0.534, -0.001)):
+    from geometry_msgs.msg import Pose
+    p = Pose()
+    p.position.x, p.position.y, p.position.z = position
+    p.orientation.w = 1.0
+    return p
+
+
+@pytest.mark.parametrize("cell", usecase.CELLS)
+def test_use_case_through_the_service(cell_nodes, cell):
+    from lfd_msgs.msg import MoveItErrorCodes
+
+    _, plan, _ = cell_nodes(cell)
+    res = plan(TASK_TEXT, origin_msg(), 30.0)
+    assert res.error_code.val == MoveItErrorCodes.SUCCESS, res.message
+    traj = res.trajectory
+    assert traj.joint_names[-2:] == ["joint_left_finger", "joint_right_finger"]
+    times = [p.time_from_start.to_sec() for p in traj.points]
+    assert all(b > a for a, b in zip(times, times[1:]))
+    for p in traj.points[::50]:
+        assert len(p.positions) == len(p.velocities) == len(p.accelerations) == len(traj.joint_names)
+    assert {s.keyframe_index for s in res.segments} == set(range(8))
+    assert res.segments[-1].last_point == len(traj.points) - 1
+    assert res.failed_keyframe == -1 and 0 < res.planning_seconds < 30
+
+
+def test_bad_requests_answer_with_keyframe_and_node_keeps_serving(cell_nodes, shared_dir):
+    from lfd_msgs.msg import MoveItErrorCodes as E
+
+    node, plan, _ = cell_nodes("gp8")
+    printed = (shared_dir / "usecase/appendix_c_as_printed.mtdf.yaml").read_text()
+    cases = [
+        (printed, E.INVALID_GOAL_CONSTRAINTS, "line 8, column 94", -1),
+        (printed.replace("] orientation", "], orientation"), E.INVALID_GOAL_CONSTRAINTS,
+         "keyframe 1 (line 8): place_pose.orientation", 1),
+        (TASK_TEXT.replace("- yellow_box", "- purple_box"), E.INVALID_OBJECT_NAME, "'purple_box'", -1),
+        (TASK_TEXT.replace("type: place, object_descriptor: red_box", "type: drop, object_descriptor: red_box"),
+         E.INVALID_GOAL_CONSTRAINTS, "keyframe 5", 5),
+        ("keyframes: [", E.INVALID_GOAL_CONSTRAINTS, "not valid YAML", -1),
+    ]
+    for text, code, needle, keyframe in cases:
+        res = plan(text, origin_msg(), 5.0)
+        assert res.error_code.val == code, res.message
+        assert needle in res.message, res.message
+        assert res.failed_keyframe == keyframe, res.message
+        assert not res.trajectory.points
+        assert node.alive()
+    # unreachable place: the task origin far away
+    res = plan(TASK_TEXT, origin_msg((3.0, 0.0, 0.0)), 5.0)
+    assert res.error_code.val == E.NO_IK_SOLUTION and res.failed_keyframe == 1
+    assert res.message.startswith("keyframe 1 (place 'blue_box')") and not res.trajectory.points
+    # and a good one still plans
+    assert plan(TASK_TEXT, origin_msg(), 30.0).error_code.val == E.SUCCESS
+
+
+def test_obstacle_added_to_the_scene_blocks_the_place(cell_nodes):
+    from lfd_msgs.msg import CollisionObject, MoveItErrorCodes, PlanningScene
+    from shape_msgs.msg import SolidPrimitive
+
+    _, plan, apply = cell_nodes("irb1600")
+    crate = CollisionObject(id="crate", operation=CollisionObject.ADD)
+    crate.header.frame_id = "base_link"
+    crate.pose.position.x, crate.pose.position.y, crate.pose.position.z = 0.63, 0.0, 0.06
+    crate.pose.orientation.w = 1.0
+    crate.primitives = [SolidPrimitive(type=SolidPrimitive.BOX, dimensions=[0.12, 0.12, 0.12])]
+    pose = crate.pose.__class__()
+    pose.orientation.w = 1.0
+    crate.primitive_poses = [pose]
+    scene = PlanningScene(is_diff=True)
+    scene.world.collision_objects = [crate]
+    assert apply(scene).success
+    res = plan(TASK_TEXT, origin_msg(), 10.0)        # planned right after the apply returned
+    assert res.error_code.val != MoveItErrorCodes.SUCCESS and res.failed_keyframe == 1, res.message
+    assert not res.trajectory.points
+
+
+def test_action_feedback_and_cancel(cell_nodes, rospy_client):
+    import actionlib
+    from actionlib_msgs.msg import GoalStatus
+    from lfd_msgs.msg import MoveItErrorCodes, PlanTaskAction, PlanTaskGoal
+
+    cell_nodes("gp8")
+    client = actionlib.SimpleActionClient("/gp8/plan_task", PlanTaskAction)
+    assert client.wait_for_server(rospy_client.Duration(30))
+    feedback = []
+    client.send_goal(PlanTaskGoal(TASK_TEXT, origin_msg(), 30.0), feedback_cb=feedback.append)
+    assert client.wait_for_result(rospy_client.Duration(60))
+    assert client.get_state() == GoalStatus.SUCCEEDED
+    assert client.get_result().error_code.val == MoveItErrorCodes.SUCCESS
+    assert {f.keyframe_index for f in feedback} == set(range(8)) and feedback[0].keyframe_count == 8
+    # a long request (the blue box moved back and forth 60 times), cancelled once it runs
+    feedback.clear()
+    client.send_goal(PlanTaskGoal(long_task(60), origin_msg(), 120.0), feedback_cb=feedback.append)
+    deadline = time.monotonic() + 30
+    while not feedback and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert feedback, "the planner reports progress"
+    t0 = time.monotonic()
+    client.cancel_goal()
+    assert client.wait_for_result(rospy_client.Duration(30))
+    assert time.monotonic() - t0 < 2.0
+    assert client.get_state() == GoalStatus.PREEMPTED
+    result = client.get_result()
+    assert result.error_code.val == MoveItErrorCodes.PREEMPTED and not result.trajectory.points
+    assert "cancelled" in result.message
+
+
+def long_task(rounds):
+    """Blue box from its spot to the stack spot and back, `rounds` times (positions relative
+    to the use-case task origin, ROS frame)."""
+    spots = ("[0.321, -0.534, 0.0237]", "[0.141, -0.234, 0.0237]")
+    lines = ["frame: ros", "object_descriptors: [blue_box]", "keyframes:"]
+    for i in range(2 * rounds):
+        lines.append("- {type: pick, object_descriptor: blue_box}")
+        lines.append("- {type: place, object_descriptor: blue_box, place_pose: {position: %s, "
+                     "orientation: [0, 0, 0, 1]}}" % spots[i % 2])
+    return "\n".join(lines) + "\n"
