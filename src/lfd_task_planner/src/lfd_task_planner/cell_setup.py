@@ -11,7 +11,7 @@ from .robot_model import RobotModelError
 from .srdf import DisabledCollision, EndEffector, Group, Srdf
 
 ALWAYS_FRACTION = 0.95
-DEFAULT_SAMPLES = 100000   # MSA uses 10000; classify_pairs says why more
+DEFAULT_SAMPLES = 300000   # MSA uses 10000; classify_pairs says why more
 _CHUNK = 1000
 
 
@@ -113,11 +113,11 @@ def classify_pairs(checker, model, samples, seed, always_fraction=ALWAYS_FRACTIO
     (colliding in none). Sampling stops for a pair once neither can apply any more, so
     only never-colliding pairs see every sample, and the broad phase rejects most of them.
 
-    Why 100000 samples by default, not MSA's 10000: the rarest colliding pair of these
-    cells (GP8 upper arm against the tool plate) collides in 1.7e-4 of the samples;
-    10000 samples miss it with probability exp(-1.7) = 19 %, so the answer would depend
-    on the seed; 100000 miss it with 4e-8, and every cell (primitives and real meshes)
-    gives the same pairs for seeds 0-2 and at 1e6 samples, in about a second."""
+    Why 300000 samples by default, not MSA's 10000: the rarest colliding pair of these
+    cells (GP8 upper arm against the tool plate) collides in 7.5e-5 of the samples;
+    10000 samples miss it with probability exp(-0.75) = 47 %, so the answer would depend
+    on the seed; 300000 miss it with 2e-10. Every cell (primitives and real meshes) gives
+    the same pairs for seeds 0-3 and with 3e6 samples, in under 2 s."""
     links = checker.collision_links
     order = {name: i for i, name in enumerate(links)}
     candidates = [(a, b) for i, a in enumerate(links) for b in links[i + 1:]]

@@ -26,21 +26,26 @@ def densify(path, max_step):
     return np.array(out)
 
 
-def segment_free(a, b, is_valid, max_step):
+def segment_free(a, b, is_valid, max_step, valid_batch=None):
     """True when every configuration on the joint line a -> b (at max_step) is valid;
-    checks the middle first, where collisions are likeliest to show."""
+    all at once through valid_batch(Q) -> bool array when given, otherwise one by one
+    from the middle out, where collisions are likeliest to show."""
     pts = densify([a, b], max_step)[1:-1]
+    if not len(pts):
+        return True
+    if valid_batch is not None:
+        return bool(np.all(valid_batch(pts)))
     order = np.argsort(np.abs(np.arange(len(pts)) - (len(pts) - 1) / 2.0))
     return all(is_valid(pts[i]) for i in order)
 
 
 def plan(q_start, q_goal, is_valid, lower, upper, budget=1.0, max_step=0.05, simplify=True,
-         cancelled=None, slice_s=0.1):
+         cancelled=None, slice_s=0.1, valid_batch=None):
     """Joint path (K, dof) from q_start to q_goal whose every max_step-spaced configuration
     is valid, or None when none was found within `budget` seconds or `cancelled()` turned
     true (checked every slice_s seconds; the planner keeps its tree between slices)."""
     q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
-    if segment_free(q_start, q_goal, is_valid, max_step):
+    if segment_free(q_start, q_goal, is_valid, max_step, valid_batch):
         return np.array([q_start, q_goal])
     _quiet_ompl()
     from ompl import base as ob

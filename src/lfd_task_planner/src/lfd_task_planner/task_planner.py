@@ -24,7 +24,8 @@ class PlannerConfig:
     acceleration: float = 4.0              # rad/s^2 (and m/s^2 for prismatic arm joints)
     gripper_acceleration: float = 0.5      # m/s^2 for the finger joints
     cartesian_step: float = 0.005          # m between IK points of straight motions
-    joint_step: float = 0.03               # rad between collision checks of free motions
+    joint_step: float = 0.005              # rad between collision checks of free motions (~5 mm at 1 m)
+    path_step: float = 0.05                # rad between the points of a free motion handed to timing
     max_grasps: int = 24                   # candidates tried per pick, best first
     free_motion_budget: float = 2.0        # s per free motion (within the request budget)
     sample_dt: float = 0.02                # s between trajectory points
@@ -134,6 +135,15 @@ class TaskPlanner:
         """Validity callable over arm configurations with the fingers fixed."""
         def check(q):
             return not self.checker.in_collision(self._state(q, fingers), allowed=allowed)
+        return check
+
+    def _valid_batch(self, fingers, allowed=()):
+        """Validity of many arm configurations at once (fingers fixed): bool array."""
+        names = self.arm_joints + self.finger_joints
+
+        def check(qs):
+            full = np.hstack([qs, np.repeat(np.asarray(fingers, float)[None], len(qs), axis=0)])
+            return ~self.checker.in_collision_batch(full, names, allowed=allowed)
         return check
 
     def _state(self, q_arm, fingers):
@@ -368,7 +378,8 @@ class TaskPlanner:
         # 4. free motions: to the pre-grasp (object in the world), transport (object in hand)
         budget = min(self.cfg.free_motion_budget, max(0.05, deadline - time.perf_counter()))
         to_pre = free_motion.plan(q_cur, approach[-1], self._valid(fingers_cur), self.arm.chain.lower,
-                                  self.arm.chain.upper, budget, self.cfg.joint_step, cancelled=cancelled)
+                                  self.arm.chain.upper, budget, self.cfg.joint_step, cancelled=cancelled,
+                                  valid_batch=self._valid_batch(fingers_cur))
         if to_pre is None:
             raise _CandidateFailed(pick.index, "move_to_pregrasp", f"no collision-free path to the "
                                    f"pre-grasp within {budget:.2f} s")
@@ -377,19 +388,19 @@ class TaskPlanner:
             budget = min(self.cfg.free_motion_budget, max(0.05, deadline - time.perf_counter()))
             transport = free_motion.plan(lift[-1], descend[-1], self._valid(closed_f), self.arm.chain.lower,
                                          self.arm.chain.upper, budget, self.cfg.joint_step,
-                                         cancelled=cancelled)
+                                         cancelled=cancelled, valid_batch=self._valid_batch(closed_f))
         finally:
             ck.detach(obj.id, t_obj)
         if transport is None:
             raise _CandidateFailed(place.index, "transport", f"no collision-free transport path within "
                                    f"{budget:.2f} s")
         return [
-            ("arm", "move_to_pregrasp", pick, free_motion.densify(to_pre, self.cfg.joint_step)),
+            ("arm", "move_to_pregrasp", pick, free_motion.densify(to_pre, self.cfg.path_step)),
             ("gripper", "open", pick, fingers_cur, open_f),
             ("arm", "approach", pick, approach[::-1]),
             ("gripper", "close", pick, open_f, closed_f),
             ("arm", "lift", pick, lift),
-            ("arm", "transport", place, free_motion.densify(transport, self.cfg.joint_step)),
+            ("arm", "transport", place, free_motion.densify(transport, self.cfg.path_step)),
             ("arm", "place", place, descend[::-1]),
             ("gripper", "release", place, closed_f, open_f),
             ("arm", "retreat", place, retreat),

@@ -1,0 +1,127 @@
+#!/usr/bin/env python3
+"""Task planning benchmark: the thesis use case on both cells over many seeds, and the
+scaling of planning time with the number of boxes moved. Prints Markdown tables.
+
+Run: source scripts/env.sh && python bench/plan_bench.py [--seeds 20] [--boxes 1,2,5,10,20]
+"""
+import argparse
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def seed_everything(seed, planner):
+    """Seeds the numeric IK's restarts; OMPL's sampler (seedable once per process) keeps
+    drawing from one stream, so every run also sees different samples there."""
+    planner.arm.numeric.rng = np.random.default_rng(seed)
+
+
+def rearrangement(n, spacing=0.09):
+    """A table with n boxes (4 cm cubes) and a task moving each to a free spot: spots on
+    arcs 0.50 / 0.58 / 0.66 m from the base (both arms reach them from above)."""
+    from lfd_task_planner import mtdf
+    from lfd_task_planner.task_planner import WorldObject
+
+    spots = []
+    for r in (0.50, 0.58, 0.66):
+        span = math.radians(100)
+        k = int(2 * span * r // spacing)
+        for i in range(k + 1):
+            a = -span + i * (2 * span / k)
+            spots.append((r * math.cos(a), r * math.sin(a)))
+    if 2 * n > len(spots):
+        raise SystemExit(f"{n} boxes need {2 * n} spots, only {len(spots)}")
+    order = list(range(0, len(spots), 2)) + list(range(1, len(spots), 2))
+    picks, places = order[:n], order[n:2 * n]
+    table = np.eye(4)
+    table[:3, 3] = (0.2, 0.0, -0.376)
+    objects = {"table": WorldObject("table", table, [("box", (1.4, 1.6, 0.75), np.eye(4))])}
+    lines = ["object_descriptors: [%s]" % ", ".join(f"box{i}" for i in range(n)), "keyframes:"]
+    for i in range(n):
+        t = np.eye(4)
+        t[:3, 3] = (*spots[picks[i]], 0.019)
+        objects[f"box{i}"] = WorldObject(f"box{i}", t, [("box", (0.04, 0.04, 0.04), np.eye(4))])
+        x, y = spots[places[i]]
+        lines.append(f"- {{type: pick, object_descriptor: box{i}}}")
+        lines.append(f"- {{type: place, object_descriptor: box{i}, place_pose: "
+                     f"{{position: [{x:.4f}, {y:.4f}, 0.019], orientation: [0, 0, 0, 1]}}}}")
+    return objects, mtdf.parse("\n".join(lines) + "\n", scene_objects=set(objects))
+
+
+def run(planner, task, objects, origin, seeds, budget):
+    times, ok, durations, failures = [], 0, [], []
+    for seed in seeds:
+        seed_everything(seed, planner)
+        start = {j: 0.0 for j in planner.model.joint_names}
+        t0 = time.perf_counter()
+        result = planner.plan(task, objects, origin, start, budget=budget)
+        times.append(time.perf_counter() - t0)
+        if result.code == 1:
+            ok += 1
+            durations.append(result.trajectory.duration)
+        else:
+            failures.append(result.message)
+    return times, ok, durations, failures
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--boxes", default="1,2,5,10,20")
+    parser.add_argument("--scaling-seeds", type=int, default=3)
+    parser.add_argument("--cells", default="gp8,irb1600")
+    args = parser.parse_args()
+    from lfd_demo import usecase
+    from lfd_task_planner import mtdf
+
+    cells = args.cells.split(",")
+    print("# Task planning benchmark (bench/plan_bench.py)\n")
+    cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
+    print(f"- machine: {os.cpu_count()} cores, {cpu}; Python {platform.python_version()}")
+    print("- planner: default PlannerConfig (velocity scaling 0.5, 4 rad/s^2), verification on;"
+          " each plan starts from the zero configuration\n")
+    planners = {}
+    for cell in cells:
+        t0 = time.perf_counter()
+        planners[cell] = usecase.planner(cell)
+        objects, origin = usecase.workcell()
+        task = mtdf.parse((REPO / "tests/data/usecase_task.mtdf.yaml").read_text(), set(objects))
+        planners[cell].plan(task, objects, origin, {}, budget=30)      # warm-up (numba, caches)
+        print(f"- {cell}: planner set-up and warm-up {time.perf_counter() - t0:.2f} s")
+    print("\n## The use case (appendix C task, 8 keyframes), over seeds\n")
+    print("| robot | seeds | success | median s | max s | trajectory duration s |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for cell in cells:
+        objects, origin = usecase.workcell()
+        task = mtdf.parse((REPO / "tests/data/usecase_task.mtdf.yaml").read_text(), set(objects))
+        times, ok, durs, fails = run(planners[cell], task, objects, origin, range(args.seeds), 30.0)
+        print(f"| {cell} | {args.seeds} | {100.0 * ok / args.seeds:.0f} % | {statistics.median(times):.3f} | "
+              f"{max(times):.3f} | {statistics.median(durs) if durs else float('nan'):.1f} |")
+        for f in fails[:3]:
+            print(f"|   failure: {f} |")
+    print("\n## Scaling: n boxes each moved to a free spot (2n keyframes)\n")
+    print("| robot | boxes | seeds | success | median s | max s | s per box |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for cell in cells:
+        for n in [int(b) for b in args.boxes.split(",")]:
+            objects, task = rearrangement(n)
+            times, ok, durs, fails = run(planners[cell], task, objects, np.eye(4),
+                                         range(args.scaling_seeds), 120.0)
+            med = statistics.median(times)
+            print(f"| {cell} | {n} | {args.scaling_seeds} | {100.0 * ok / args.scaling_seeds:.0f} % | "
+                  f"{med:.3f} | {max(times):.3f} | {med / n:.3f} |")
+            for f in fails[:2]:
+                print(f"|   failure: {f} |")
+            sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
