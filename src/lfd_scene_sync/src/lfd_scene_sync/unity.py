@@ -24,31 +24,12 @@ from .shapes import BOX, CYLINDER, SPHERE, make_mesh, make_plane, make_primitive
 CAPSULE_SEGMENTS = (24, 12)     # trimesh count: around the axis, along each cap
 
 
-# ---- frame conversion -----------------------------------------------------------------
-def position_to_ros(p):
-    x, y, z = p
-    return (float(z), -float(x), float(y))
-
-
-def position_to_unity(p):
-    x, y, z = p
-    return (-float(y), float(z), float(x))
-
-
-def quaternion_to_ros(q):
-    x, y, z, w = q
-    return (-float(z), float(x), -float(y), float(w))
-
-
-def quaternion_to_unity(q):
-    x, y, z, w = q
-    return (float(y), -float(z), -float(x), float(w))
-
-
-def size_to_ros(s):
-    """Extents along the object's own X, Y, Z in Unity -> along its own x, y, z in ROS."""
-    x, y, z = s
-    return (abs(float(z)), abs(float(x)), abs(float(y)))
+# ---- frame conversion (one definition for the whole stack, in lfd_task_planner) --------
+from lfd_task_planner.unity import ros_to_unity_position as position_to_unity  # noqa: E402
+from lfd_task_planner.unity import ros_to_unity_quaternion as quaternion_to_unity  # noqa: E402
+from lfd_task_planner.unity import unity_to_ros_position as position_to_ros  # noqa: E402
+from lfd_task_planner.unity import unity_to_ros_quaternion as quaternion_to_ros  # noqa: E402
+from lfd_task_planner.unity import unity_to_ros_scale as size_to_ros  # noqa: E402
 
 
 def pose_to_ros(position, rotation, field="pose"):

@@ -169,8 +169,8 @@ def parse(text, scene_objects=None):
                                                                   _child(node, "place_pose") or node, bad)
             places[obj] = i
             if keyframe.position is not None and frame == "unity":
-                keyframe.position = unity_to_ros_position(keyframe.position)
-                keyframe.orientation = unity_to_ros_quaternion(keyframe.orientation)
+                keyframe.position = np.array(unity_to_ros_position(keyframe.position))
+                keyframe.orientation = np.array(unity_to_ros_quaternion(keyframe.orientation))
         keyframes.append(keyframe)
     if holding is not None:
         bad(f"the task ends while '{holding}' (picked at keyframe {held_since}) is still held",
