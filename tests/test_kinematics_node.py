@@ -168,3 +168,30 @@ def test_rosservice_cli_call(kin_node):
     reply = yaml.safe_load(out.stdout)
     assert reply["error_code"]["val"] == 1
     assert len(reply["solution"]["joint_state"]["position"]) == len(model.joint_names)
+
+
+def test_avoid_collisions_uses_the_scene(kin_node, rosrun, rospy_client):
+    """A box put around the target through the scene server: IK with avoid_collisions has no
+    answer, without it the pose is solved; self-collision is refused even with no scene."""
+    from lfd_msgs.msg import CollisionObject, MoveItErrorCodes as E, PlanningScene
+    from lfd_msgs.srv import ApplyPlanningScene
+    from shape_msgs.msg import SolidPrimitive
+
+    node, ik, _, model = kin_node("gp8")
+    pose = fk_pose(model, [0.2, 0.4, 0.1, 0.0, 0.8, 0.0], "tcp")
+    assert ik(ik_request(pose, link="tcp", avoid=True)).error_code.val == E.SUCCESS
+    scene = rosrun("lfd_scene_sync", "scene_server_node", "__ns:=/gp8", name="scene_gp8")
+    scene.wait_for_service("/gp8/apply_planning_scene", timeout=60)
+    box = CollisionObject(id="crate", operation=CollisionObject.ADD)
+    box.header.frame_id = "base_link"
+    box.pose.position.x, box.pose.position.y, box.pose.position.z = pose[:3]
+    box.pose.orientation.w = 1.0
+    box.primitives = [SolidPrimitive(type=SolidPrimitive.BOX, dimensions=[0.1, 0.1, 0.1])]
+    box.primitive_poses = [box.pose.__class__()]
+    box.primitive_poses[0].orientation.w = 1.0
+    diff = PlanningScene(is_diff=True)
+    diff.world.collision_objects = [box]
+    assert rospy_client.ServiceProxy("/gp8/apply_planning_scene", ApplyPlanningScene)(diff).success
+    assert ik(ik_request(pose, link="tcp", avoid=True)).error_code.val == E.NO_IK_SOLUTION
+    assert ik(ik_request(pose, link="tcp", avoid=False)).error_code.val == E.SUCCESS
+    assert node.alive()

@@ -1,6 +1,5 @@
-"""A robot cell as the nodes load it: the model from robot_description, its planning groups
-and allowed collisions from robot_description_semantic, and a lazily built collision
-checker (building FCL geometry costs time a pure IK request should not pay)."""
+"""A robot cell as the nodes load it: the model from robot_description, and its planning
+groups and allowed collisions from robot_description_semantic."""
 from dataclasses import dataclass, field
 
 from .robot_model import RobotModel
@@ -11,17 +10,6 @@ class Robot:
     model: RobotModel
     groups: dict                     # group name -> (base link, tip link)
     disabled_pairs: set = field(default_factory=set)
-    _checker: object = None
-
-    @property
-    def checker(self):
-        if self._checker is None:
-            from .collision import CollisionChecker
-            self._checker = CollisionChecker(self.model, self.disabled_pairs)
-        return self._checker
-
-    def in_collision(self, positions):
-        return self.checker.in_collision(positions)
 
 
 def load_robot(urdf_xml, srdf_xml=""):
