@@ -12,7 +12,7 @@ import pytest
 import trimesh
 
 from lfd_task_planner import srdf
-from lfd_task_planner.collision import CollisionChecker, CollisionError
+from lfd_task_planner.collision import CollisionChecker, CollisionError, geometry_distance, make_geometry
 from lfd_task_planner.robot_model import RobotModel
 from lfd_task_planner.transforms import make_transform
 
@@ -183,6 +183,23 @@ def test_box_box_distance_with_parallel_faces():
     c = CollisionChecker(probe('<box size="1 1 1"/>', axis="0 1 0"))
     c.add_box("b", (1, 1, 1), make_transform((0, 4, 0)))
     assert c.min_distance(np.zeros(1))[0] == pytest.approx(3.0, abs=1e-9)
+
+
+def test_geometry_distance_between_object_shapes():
+    """The helper for object-object distances (e.g. which objects support which)."""
+    box = make_geometry("box", (1, 1, 1))
+    assert geometry_distance(box, np.eye(4), box, make_transform((0, 3.5, 0))) == pytest.approx(2.5, abs=1e-9)
+    assert geometry_distance(box, np.eye(4), box, make_transform((0, 0.5, 0))) == 0.0
+    floor = make_geometry("plane", (0, 0, 1, 0))
+    resting = make_transform((0, 0, 0.5 + 0.002))
+    assert geometry_distance(box, resting, floor, np.eye(4)) == pytest.approx(0.002, abs=1e-12)
+    assert geometry_distance(floor, np.eye(4), make_geometry("sphere", (0.1,)),
+                             make_transform((0, 0, 0.3))) == pytest.approx(0.2)
+    cyl = make_geometry("cylinder", (0.1, 0.4))
+    assert geometry_distance(cyl, np.eye(4), make_geometry("sphere", (0.1,)),
+                             make_transform((0.5, 0, 0))) == pytest.approx(0.3, abs=1e-9)
+    with pytest.raises(CollisionError):
+        geometry_distance(floor, np.eye(4), floor, np.eye(4))
 
 
 # ---------------------------------------------------------------------- self collision

@@ -170,3 +170,24 @@ def test_start_state_in_collision_and_cancel():
     result = planner.plan(_task([0.321, -0.534, 0.0237]), objects, origin, {}, budget=5.0,
                           cancelled=lambda: True)
     assert result.code == ec.PREEMPTED and result.trajectory is None
+
+
+def test_supports_found_on_a_plane_floor_and_a_box():
+    """An object resting on a plane (FCL cannot measure half-space distances) and on a box
+    is found touching both, and not a box 5 cm away."""
+    from lfd_task_planner.planning_world import PlanningWorld
+    planner = usecase.planner("gp8")
+    world = PlanningWorld(planner.model)
+    up = np.eye(4)
+    up[:3, 3] = (0.5, 0.0, 0.02)
+    far = np.eye(4)
+    far[:3, 3] = (0.5, 0.2, 0.02)
+    below = np.eye(4)
+    below[:3, 3] = (0.5, 0.0, -0.02)
+    world.set_world({
+        "floor": WorldObject("floor", np.eye(4), [("plane", (0.0, 0.0, 1.0, 0.0), np.eye(4))]),
+        "box": WorldObject("box", up, [("box", (0.04, 0.04, 0.04), np.eye(4))]),
+        "plinth": WorldObject("plinth", below, [("box", (0.04, 0.04, 0.04), np.eye(4))]),
+        "other": WorldObject("other", far, [("box", (0.04, 0.04, 0.04), np.eye(4))]),
+    })
+    assert sorted(world.objects_near("box", up, 0.002)) == ["floor", "plinth"]

@@ -53,12 +53,20 @@ add_service_files(
   FILES
   ApplyPlanningScene.srv
   CmdJointTrajectory.srv
+  DeleteTask.srv
+  FinishRecording.srv
   GetPlanningScene.srv
   GetPositionFK.srv
   GetPositionIK.srv
   GetRobotInfo.srv
+  GetTask.srv
+  ListTasks.srv
+  PlanStoredTask.srv
+  RecordEvent.srv
+  SaveTask.srv
   SceneFile.srv
   SetDrivePower.srv
+  StartRecording.srv
   StopMotion.srv
   TaskPlanning.srv
 )

@@ -25,7 +25,7 @@ import fcl
 import numpy as np
 from numba import njit
 
-from .robot_model import RobotModelError, Shape
+from .robot_model import Shape
 
 KINDS = ("box", "sphere", "cylinder", "cone", "mesh", "plane")
 _EPS = 1e-9              # broad-phase slack: never let rounding drop a touching pair
@@ -375,6 +375,26 @@ def _plane_gap(geometry, t, n, off):
         return float(n @ c - off - abs(nz) * half_len - rim)
     apex = float(n @ c + nz * half_len)
     return float(min(apex, n @ c - nz * half_len - rim) - off)
+
+
+def geometry_distance(ga, ta, gb, tb):
+    """Distance (0 when touching or overlapping) between two make_geometry() shapes at
+    poses ta and tb. Safe where plain fcl.distance is not: planes (FCL crashes on
+    half-space distances) and parallel box faces (FCL's GJK is centimetres off)."""
+    if ga.plane is not None and gb.plane is not None:
+        raise CollisionError("no distance between two planes")
+    if gb.plane is not None or ga.plane is not None:
+        shape, t, plane, tp = (ga, ta, gb, tb) if gb.plane is not None else (gb, tb, ga, ta)
+        n = tp[:3, :3] @ plane.plane[0]
+        return max(0.0, _plane_gap(shape, t, n, plane.plane[1] + n @ tp[:3, 3]))
+    oa = fcl.CollisionObject(ga.fcl, fcl.Transform(ta[:3, :3], ta[:3, 3]))
+    ob = fcl.CollisionObject(gb.fcl, fcl.Transform(tb[:3, :3], tb[:3, 3]))
+    if fcl.collide(oa, ob, fcl.CollisionRequest()):
+        return 0.0
+    if "sphere" not in (ga.kind, gb.kind):
+        oa = fcl.CollisionObject(ga.proxy, fcl.Transform(ta[:3, :3], ta[:3, 3]))
+        ob = fcl.CollisionObject(gb.proxy, fcl.Transform(tb[:3, :3], tb[:3, 3]))
+    return max(0.0, float(fcl.distance(oa, ob, fcl.DistanceRequest())))
 
 
 class _Tables:

@@ -1,10 +1,9 @@
 """The planner's view of a scene: world objects by id with their shapes, attaching and
 detaching by object pose, per-query allowed contacts (object against its support or the
 gripper), and which objects touch a given one (its supports), over a CollisionChecker."""
-import fcl
 import numpy as np
 
-from .collision import CollisionChecker, make_geometry
+from .collision import CollisionChecker, geometry_distance, make_geometry
 
 
 class PlanningWorld:
@@ -95,22 +94,14 @@ class PlanningWorld:
 
     def objects_near(self, oid, pose, distance):
         """Ids of the other world objects within `distance` of object `oid` placed at pose."""
-        mine = [fcl.CollisionObject(make_geometry(k, d).fcl, _tf(pose @ p)) for k, d, p in self._shapes[oid]]
+        mine = [(make_geometry(k, d), pose @ p) for k, d, p in self._shapes[oid]]
         out = []
-        request = fcl.DistanceRequest()
         for other, pose_other in self._poses.items():
             if other == oid:
                 continue
-            for k, d, p in self._shapes[other]:
-                g = make_geometry(k, d)
-                theirs = fcl.CollisionObject(g.fcl, _tf(pose_other @ p))
-                if any(fcl.collide(m, theirs, fcl.CollisionRequest(), fcl.CollisionResult()) or
-                       fcl.distance(m, theirs, request, fcl.DistanceResult()) <= distance for m in mine):
-                    out.append(other)
-                    break
+            theirs = [(make_geometry(k, d), pose_other @ p) for k, d, p in self._shapes[other]]
+            if any(geometry_distance(ga, ta, gb, tb) <= distance
+                   for ga, ta in mine for gb, tb in theirs
+                   if ga.plane is None or gb.plane is None):
+                out.append(other)
         return out
-
-
-def _tf(t):
-    return fcl.Transform(t[:3, :3], t[:3, 3])
-
