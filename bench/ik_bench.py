@@ -490,7 +490,7 @@ def section_throughput(cells, args):
 
 
 # -------------------------------------------------------------------------- collision
-COLLISION_MODULE = "lfd_task_planner.collision"
+
 
 
 def make_boxes(cell, rng):
@@ -510,158 +510,42 @@ def make_boxes(cell, rng):
     return boxes
 
 
-def _public_methods(obj):
-    return sorted(n for n in dir(obj) if not n.startswith("_") and callable(getattr(obj, n, None)))
-
-
-def _try_calls(label, candidates):
-    """First candidate call that does not raise; error listing what was tried otherwise."""
-    errors = []
-    for desc, call in candidates:
-        try:
-            return desc, call()
-        except Exception as exc:  # noqa: BLE001 - probing an API that is being written
-            errors.append(f"{desc}: {type(exc).__name__}: {exc}")
-    raise RuntimeError(f"{label}: no call form worked:\n    " + "\n    ".join(errors))
-
-
-def add_box(checker, module, name, size, t):
-    """Add one world box through whatever the checker offers (probed: the API is new)."""
-    from lfd_task_planner.transforms import matrix_to_pose
-    pos, quat = matrix_to_pose(t)
-    cands = []
-    for meth in ("add_box", "add_world_box", "add_object", "add_world_object", "add", "set_object"):
-        f = getattr(checker, meth, None)
-        if f is None:
-            continue
-        cands += [(f"{meth}(name, size, T)", lambda f=f: f(name, size, t)),
-                  (f"{meth}(name, size=, pose=T)", lambda f=f: f(name, size=size, pose=t)),
-                  (f"{meth}(name, size, (pos, quat))", lambda f=f: f(name, size, (pos, quat))),
-                  (f"{meth}(name, size, pos, quat)", lambda f=f: f(name, size, pos, quat))]
-        shape_cls = getattr(module, "Box", None)
-        if shape_cls is not None:
-            cands.append((f"{meth}(name, Box(size), T)", lambda f=f: f(name, shape_cls(size), t)))
-        from lfd_task_planner.robot_model import Shape
-        cands.append((f"{meth}(name, Shape('box'), T)", lambda f=f: f(name, Shape("box", size), t)))
-    if not cands:
-        raise RuntimeError("CollisionChecker has no add_box/add_object-like method; public methods: "
-                           + ", ".join(_public_methods(checker)))
-    return _try_calls(f"adding box {name}", cands)[0]
-
-
 def section_collision(cells, args):
-    out("## 3. Collision checks per second")
+    """Configuration checks per second for each cell among ten boxes (the cell's SRDF
+    allowed pairs applied), one configuration per call and in batches."""
+    from lfd_task_planner import srdf
+    from lfd_task_planner.collision import CollisionChecker
+    out("## 3. Collision checks per second (robot among ten boxes, SRDF pairs disabled)")
     out()
-    try:
-        import importlib
-        module = importlib.import_module(COLLISION_MODULE)
-    except ImportError as exc:
-        path = REPO / "src/lfd_task_planner/src/lfd_task_planner/collision.py"
-        out(f"collision.py not available ({path.relative_to(REPO)} "
-            f"{'exists but does not import: ' + str(exc) if path.exists() else 'does not exist'}); "
-            "section skipped.")
-        out()
-        return None, "collision.py not available"
-    checker_cls = getattr(module, "CollisionChecker", None)
-    if checker_cls is None:
-        out(f"{COLLISION_MODULE} has no CollisionChecker; section skipped.")
-        out()
-        return None, "collision: no CollisionChecker"
-    out(f"{COLLISION_MODULE}.CollisionChecker{inspect.signature(checker_cls)}; ten boxes per cell "
-        "on a ring 0.35-0.85 m around the base (default_rng(7)), random arm configurations within "
-        "limits (same generator as section 1, fingers at 0). Single = one in_collision call per "
-        "configuration; batch = one call for all of them.")
-    out()
-    rows, rates, notes, errors = [], {}, [], []
+    rows, rates, errors = [], {}, []
     for cell in cells:
-        try:
-            try:
-                checker = checker_cls(cell.model)
-            except TypeError:
-                checker = checker_cls(cell.model, set())
-            boxes = make_boxes(cell, np.random.default_rng(7))
-            for name, size, t in boxes:
-                form = add_box(checker, module, name, size, t)
-            notes.append(f"{cell.name}: boxes added with {form}")
-            arm = cell.chain.joint_names
-            full = cell.model.joint_names
-            q_arm = cell.q
-            q_full = np.zeros((len(q_arm), len(full)))
-            for j, nm in enumerate(arm):
-                q_full[:, full.index(nm)] = q_arm[:, j]
-
-            forms = (("in_collision(q_arm array)", lambda i: checker.in_collision(q_arm[i])),
-                     ("in_collision(q_full array)", lambda i: checker.in_collision(q_full[i])),
-                     ("in_collision({every joint: value})",
-                      lambda i: checker.in_collision(dict(zip(full, q_full[i])))),
-                     ("in_collision({arm joint: value})",
-                      lambda i: checker.in_collision(dict(zip(arm, q_arm[i])))))
-            chosen = None
-            for desc, f in forms:
-                try:
-                    v = f(0)
-                    if not isinstance(v, (bool, np.bool_)):
-                        raise TypeError(f"returned {type(v).__name__}, not bool")
-                    chosen = (desc, f)
-                    break
-                except Exception as exc:  # noqa: BLE001
-                    notes.append(f"{cell.name}: {desc} failed: {type(exc).__name__}: {exc}")
-            if chosen is None:
-                raise RuntimeError("no in_collision call form worked; public methods: "
-                                   + ", ".join(_public_methods(checker)))
-            desc, f = chosen
-            notes.append(f"{cell.name}: single calls as {desc}")
-            m = min(len(q_arm), args.slow_poses)
-            for i in range(min(20, m)):
-                f(i)
-            single = np.zeros(m, bool)
-            t0 = time.perf_counter()
-            for i in range(m):
-                single[i] = f(i)
-            single_rate = m / (time.perf_counter() - t0)
-            batch_name = next((nm for nm in ("in_collision_batch", "in_collision_many", "batch_in_collision",
-                                             "in_collision_n", "in_collisions")
-                               if callable(getattr(checker, nm, None))), None)
-            if batch_name is None:
-                batch_name = next((nm for nm in _public_methods(checker) if "batch" in nm), None)
-            batch_rate, agree, batch_frac, bdesc = None, None, None, "-"
-            if batch_name is not None:
-                bf = getattr(checker, batch_name)
-
-                def probe(qq):
-                    v = np.asarray(bf(qq[:10])).reshape(-1)
-                    if v.shape != (10,):
-                        raise ValueError(f"returned shape {v.shape} for 10 configurations")
-                    return qq
-                order = [q_full, q_arm] if "full" in desc or "every" in desc else [q_arm, q_full]
-                bdesc, qb = _try_calls(batch_name, [
-                    (f"{batch_name}((N, {qq.shape[1]}) array)", lambda qq=qq: probe(qq)) for qq in order])
-                # about 10 s of work at most when the checker is slow
-                qb = qb[:min(len(qb), max(m, int(single_rate * 10)))]
-                t0 = time.perf_counter()
-                hits = np.asarray(bf(qb)).astype(bool).reshape(-1)
-                batch_rate = len(qb) / (time.perf_counter() - t0)
-                agree = int((hits[:m] != single).sum())
-                batch_frac = hits.mean()
-            else:
-                notes.append(f"{cell.name}: no batch method found; public methods: "
-                             + ", ".join(_public_methods(checker)))
-            rates[cell.name] = dict(single=single_rate, batch=batch_rate)
-            rows.append([cell.name, m, f"{100 * single.mean():.1f}", fmt_rate(single_rate),
-                         len(qb) if batch_rate else "-",
-                         f"{100 * batch_frac:.1f}" if batch_frac is not None else "-",
-                         fmt_rate(batch_rate), agree if agree is not None else "-", bdesc])
-        except Exception as exc:  # noqa: BLE001
-            msg = f"{cell.name}: {type(exc).__name__}: {exc}"
-            notes.append(msg)
-            traceback.print_exc(limit=4, file=sys.stdout)
-            rows.append([cell.name, "FAILED"] + ["-"] * 7)
-            errors.append(f"collision {msg}")
+        semantic = srdf.parse((REPO / f"robots/{cell.name}/config/{cell.name}.srdf").read_text())
+        checker = CollisionChecker(cell.model, semantic.disabled_collisions)
+        for name, size, t in make_boxes(cell, np.random.default_rng(7)):
+            checker.add_box(name, size, t)
+        arm, full = cell.chain.joint_names, cell.model.joint_names
+        q_full = np.zeros((len(cell.q), len(full)))
+        for j, nm in enumerate(arm):
+            q_full[:, full.index(nm)] = cell.q[:, j]
+        m = min(len(q_full), args.slow_poses)
+        for i in range(20):
+            checker.in_collision(q_full[i])
+        single = np.zeros(m, bool)
+        t0 = time.perf_counter()
+        for i in range(m):
+            single[i] = checker.in_collision(q_full[i])
+        single_rate = m / (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        batch = checker.in_collision_batch(q_full)
+        batch_rate = len(q_full) / (time.perf_counter() - t0)
+        disagree = int((batch[:m] != single).sum())
+        if disagree:
+            errors.append(f"collision {cell.name}: single and batch disagree on {disagree}")
+        rates[cell.name] = dict(single=single_rate, batch=batch_rate)
+        rows.append([cell.name, m, f"{100 * single.mean():.1f}", fmt_rate(single_rate), len(q_full),
+                     f"{100 * batch.mean():.1f}", fmt_rate(batch_rate), disagree])
     table(["cell", "N single", "colliding %", "single checks/s", "N batch", "colliding %",
-           "batch checks/s", "single/batch disagree", "batch call"], rows, align=["l"] + ["r"] * 7 + ["l"])
-    out()
-    for n in notes:
-        out(f"- {n}")
+           "batch checks/s", "single/batch disagree"], rows, align=["l"] + ["r"] * 7)
     out()
     return rates, "; ".join(errors) or None
 
