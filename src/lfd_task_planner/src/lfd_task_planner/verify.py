@@ -76,53 +76,107 @@ def _stage_of(traj):
     return stage
 
 
+def _motion_arrays(tf, links):
+    """Per link: how far its origin moves and how much it turns between consecutive points."""
+    out = {}
+    for link in links:
+        t = tf[link]
+        trans = np.linalg.norm(np.diff(t[:, :3, 3], axis=0), axis=1)
+        rel = np.einsum("kji,kjl->kil", t[:-1, :3, :3], t[1:, :3, :3])
+        cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        out[link] = (trans, np.arccos(cos))
+    return out
+
+
+class _Batch:
+    """Interpolated configurations waiting to be checked together under one allowed set."""
+
+    def __init__(self, world, names):
+        self.world, self.names = world, names
+        self.allowed, self.configs, self.points = frozenset(), [], []
+
+    def add(self, k, qs, allowed):
+        if allowed != self.allowed:
+            problem = self.check()
+            if problem:
+                return problem
+            self.allowed = allowed
+        self.configs.append(qs)
+        self.points.extend([k] * len(qs))
+        return None
+
+    def check(self, stage_of=None):
+        if not self.configs:
+            return None
+        q = np.vstack(self.configs)
+        hits = self.world.in_collision_batch(q, self.names, allowed=self.allowed)
+        points, self.configs, self.points = self.points, [], []
+        if not hits.any():
+            return None
+        i = int(np.argmax(hits))
+        pairs = self.world.contacts(dict(zip(self.names, q[i])), allowed=self.allowed)
+        k = points[i]
+        return k, pairs
+
+
 def _replay(traj, events, model, world, places, gripper_links, max_motion, support_distance,
             place_tolerance):
     problems = []
     names = traj.joint_names
     links = [l for l in model.links if model.links[l].collisions]
     radii = link_radii(model, links)
-    for link in {e[3] for e in events}:      # links that carry objects take part too
-        if link not in radii:
-            links.append(link)
-            radii[link] = 0.0
+    carriers = {e[3] for e in events}
     tf = model.link_transforms_batch(names, traj.positions)
+    motion = _motion_arrays(tf, set(links) | carriers)
+    base = np.max([motion[l][0] + radii[l] * motion[l][1] for l in links], axis=0) if links else \
+        np.zeros(len(traj.times) - 1)
     stage = _stage_of(traj)
     by_index = {}
     for e in events:
         by_index.setdefault(e[0], []).append(e)
     held = {}                    # object id -> (link, link_to_object, reach from the link origin)
-    pick_support = set()
+    pick_support = frozenset()
     detaches = sorted(places)
-    for k in range(len(traj.times)):
-        state = dict(zip(names, traj.positions[k]))
-        if k > 0:
-            # sub-steps so that no point of any link (or held object) moves more than max_motion
-            worst = 0.0
-            for link in links:
-                a, b = tf[link][k - 1], tf[link][k]
-                r = max([radii[link]] + [h[2] for h in held.values() if h[0] == link])
-                move = np.linalg.norm(b[:3, 3] - a[:3, 3]) + r * rotation_angle_between(a[:3, :3], b[:3, :3])
-                worst = max(worst, move)
-            n = max(1, int(np.ceil(worst / max_motion)))
-            allowed = set()
-            if stage[k] == "lift":
-                allowed |= pick_support
-            elif stage[k] in ("place", "release"):
-                nxt = next((d for d in detaches if d >= k), None)
-                if nxt is not None:
+    place_support = {}
+    batch = _Batch(world, names)
+
+    def report(found):
+        k, pairs = found
+        problems.append(f"collision between point {k - 1} and {k} (stage '{stage[k]}'): "
+                        f"{', '.join(' - '.join(p) for p in pairs)}")
+        return problems
+
+    for k in range(1, len(traj.times)):
+        # sub-steps so that no point of any link (or held object) moves more than max_motion
+        worst = base[k - 1]
+        for link, _, reach in held.values():
+            trans, ang = motion[link]
+            worst = max(worst, trans[k - 1] + reach * ang[k - 1])
+        n = max(1, int(np.ceil(worst / max_motion)))
+        allowed = set()
+        if stage[k] == "lift":
+            allowed |= pick_support
+        elif stage[k] in ("place", "release"):
+            nxt = next((d for d in detaches if d >= k), None)
+            if nxt is not None:
+                if nxt not in place_support:
                     obj_id, t_target = places[nxt]
-                    allowed |= {(obj_id, o) for o in world.objects_near(obj_id, t_target, support_distance)}
-            if stage[k] in CONTACT_STAGES:
-                allowed |= {(o, l) for o in world.object_ids() for l in gripper_links}
-            for s in range(1, n + 1):
-                qs = traj.positions[k - 1] + (traj.positions[k] - traj.positions[k - 1]) * (s / n)
-                pairs = world.contacts(dict(zip(names, qs)), allowed=allowed)
-                if pairs:
-                    problems.append(f"collision between point {k - 1} and {k} (stage "
-                                    f"'{stage[k]}'): {', '.join(' - '.join(p) for p in pairs)}")
-                    return problems
-        for _, kind, obj, link in by_index.get(k, []):
+                    place_support[nxt] = {(obj_id, o) for o in world.objects_near(obj_id, t_target,
+                                                                                  support_distance)}
+                allowed |= place_support[nxt]
+        if stage[k] in CONTACT_STAGES:
+            allowed |= {(o, l) for o in world.object_ids() for l in gripper_links}
+        steps = np.arange(1, n + 1)[:, None] / n
+        qs = traj.positions[k - 1] + (traj.positions[k] - traj.positions[k - 1]) * steps
+        found = batch.add(k, qs, frozenset(allowed))
+        if found:
+            return report(found)
+        if k not in by_index:
+            continue
+        found = batch.check()            # the world changes here: check what came before
+        if found:
+            return report(found)
+        for _, kind, obj, link in by_index[k]:
             t_link = tf[link][k]
             if kind == "detach" and obj not in held:
                 problems.append(f"point {k}: releases '{obj}', which is not held")
@@ -131,7 +185,7 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
                 t_obj = world.object_pose(obj)
                 to_obj = invert(t_link) @ t_obj
                 held[obj] = (link, to_obj, float(np.linalg.norm(to_obj[:3, 3])) + world.bounding_radius(obj))
-                pick_support = {(obj, o) for o in world.objects_near(obj, t_obj, support_distance)}
+                pick_support = frozenset((obj, o) for o in world.objects_near(obj, t_obj, support_distance))
                 world.attach(obj, link, held[obj][1], touch_links=gripper_links)
             else:
                 _, to_obj, _ = held.pop(obj)
@@ -146,6 +200,9 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
                         problems.append(f"point {k}: released '{obj}' but the task places '{tid}' here")
                     elif dp > place_tolerance[0] or dr > place_tolerance[1]:
                         problems.append(f"'{obj}' ends {dp * 1000:.2f} mm / {dr:.4f} rad from its place pose")
+    found = batch.check()
+    if found:
+        return report(found)
     for obj in held:
         problems.append(f"'{obj}' is still held at the end of the trajectory")
     missing = set(places) - {e[0] for e in events if e[1] == "detach"}
