@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from lfd_demo.processes import Node, RosMaster
+from lfd_demo.processes import Node, RosMaster, stop_all
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
@@ -60,9 +60,9 @@ def rosrun(ros_master, request):
 
     yield start
     failed = getattr(request.node, "rep_call", None) is not None and request.node.rep_call.failed
-    for node in reversed(started):
-        node.stop()
-        if failed:
+    stop_all(started)
+    if failed:
+        for node in started:
             print(f"--- log of {node.package}/{node.executable} ---\n{node.log_text()}")
 
 

@@ -1,15 +1,49 @@
-"""The README's demo command runs end to end on this machine and cleans up after itself."""
+"""The README's demo: from the recorded demonstration to both robots executing it, headless,
+with its summary table and report folder, and nothing left running afterwards."""
 import os
 import subprocess
 import sys
 
+import yaml
 
-def test_demo_runs_and_stops_everything():
-    out = subprocess.run([sys.executable, "-m", "lfd_demo.demo"], capture_output=True, text=True,
-                         timeout=300, env=os.environ)
-    assert out.returncode == 0, out.stdout + out.stderr
-    rows = [l for l in out.stdout.splitlines() if l.startswith("| gp8 ") or l.startswith("| irb1600 ")]
-    assert len(rows) == 2, out.stdout
-    for row in rows:
-        assert float(row.split("|")[3]) < 1e-6, row     # IK gave the configuration back
+
+def test_demo_end_to_end(tmp_path):
+    report = tmp_path / "report"
+    out = subprocess.run([sys.executable, "-m", "lfd_demo.demo", "--report", str(report)],
+                         capture_output=True, text=True, timeout=600, env=os.environ)
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
+    rows = {l.split("|")[1].strip(): l for l in out.stdout.splitlines()
+            if l.startswith("| gp8 ") or l.startswith("| irb1600 ")}
+    assert set(rows) == {"gp8", "irb1600"}, out.stdout
+    for robot, row in rows.items():
+        cols = [c.strip() for c in row.split("|")[1:-1]]
+        planning, duration, points, clearance = float(cols[1]), float(cols[2]), int(cols[3]), float(cols[4])
+        error_mm, error_rad = (float(v) for v in cols[5].split("/"))
+        assert 0 < planning < 30 and duration > 1 and points > 10, row
+        assert clearance > 0.0, row
+        assert error_mm < 1.0 and error_rad < 0.01, row            # from the executed joint states
     assert "stopped every process it started" in out.stdout
+    for robot in ("gp8", "irb1600"):
+        for name in ("final.png", "stack.png", "joints.png", "planned_trajectory.yaml",
+                     "executed_joint_states.yaml", "summary.json"):
+            assert (report / f"{robot}_{name}").stat().st_size > 1000 or name == "summary.json", name
+        executed = yaml.safe_load((report / f"{robot}_executed_joint_states.yaml").read_text())
+        assert len(executed["points"]) > 100
+    task = yaml.safe_load((report / "task.mtdf.yaml").read_text())
+    assert [k["type"] for k in task["keyframes"]] == ["pick", "place"] * 4
+    # every process is gone: none runs with the demo's master in its environment
+    uri = next(l.split("rosmaster on ")[1].strip() for l in out.stdout.splitlines() if "rosmaster on " in l)
+    assert not processes_with(f"ROS_MASTER_URI={uri}"), uri
+
+
+def processes_with(entry):
+    found = []
+    for proc in os.listdir("/proc"):
+        if proc.isdigit():
+            try:
+                with open(f"/proc/{proc}/environ", "rb") as f:
+                    if entry.encode() in f.read().split(b"\0"):
+                        found.append(int(proc))
+            except OSError:
+                continue
+    return found

@@ -1,93 +1,387 @@
-"""The demo: brings up a ROS graph per robot cell (namespaced /gp8, /irb1600), exercises
-what the stack serves so far, prints a summary per robot and stops everything it started.
+"""The main job end to end: one demonstration, two robots. Starts a ROS graph per robot
+cell (/gp8, /irb1600), acts as the recorder over each cell's TCP bridge (uploads the
+workcell with the synchronizer, replays the recorded grabs and releases through the
+recording service, asks the planner), executes each plan on the cell's control server,
+checks from the executed joint states where every box ended, prints a summary per robot,
+writes a report folder, and stops everything it started (also on Ctrl-C or failure).
 
 Run through scripts/demo.sh, which sets up the machine first.
 """
 import argparse
+import json
 import os
+import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
-from .processes import Node, RosMaster
+import numpy as np
 
-REPO = Path(__file__).resolve().parents[4]
-CELLS = {"gp8": REPO / "robots/gp8/urdf/gp8_cell.xacro",
-         "irb1600": REPO / "robots/irb1600/urdf/irb1600_cell.xacro"}
+from . import report
+from .processes import Node, RosMaster, stop_all
+from .usecase import CELLS, REPO, WORKCELL, cell_paths
+
+EVENTS = REPO / "src/lfd_demo/data/usecase_demonstration.jsonl"
+FIRST_BRIDGE_PORT = 10000
 
 
 def progress(msg):
     print(f"[demo] {msg}", flush=True)
 
 
-def run(cells, keep=False):
-    from lfd_task_planner.robot_model import RobotModel, expand_xacro
+class Failure(RuntimeError):
+    """A step of the demo failed; the message says which and why."""
+
+
+class _SceneSource:
+    """A workcell object as the synchronizer reads it (a recorder's object wrapper)."""
+
+    def __init__(self, obj, color):
+        self.obj, self.color = obj, color
+
+    def scene_object(self):
+        return self.obj
+
+
+def workcell_sources(path=WORKCELL):
+    from lfd_scene_sync import scene_file
+    loaded = scene_file.load(str(path))
+    colors = {oid: rgba for oid, rgba, _ in loaded.diff.colors}
+    from lfd_scene_sync.scene import SceneObject
+    return [_SceneSource(SceneObject(op.id, op.pose, op.shapes), colors.get(op.id))
+            for op in loaded.diff.objects]
+
+
+def read_events(path=EVENTS):
+    """The recorded demonstration: events (dicts) in the order they happened."""
+    from lfd_bridge import event_log
+    return [event for _, event in event_log.parse(path.read_text())]
+
+
+class Cell:
+    """One robot cell's ROS nodes and the demo's view of it."""
+
+    def __init__(self, name, index, master, log_dir):
+        self.name, self.ns = name, f"/{name}"
+        self.port = FIRST_BRIDGE_PORT + index
+        self.master, self.log_dir = master, log_dir
+        self.xacro, self.srdf, self.grasp = cell_paths(name)
+        self.nodes = []
+        self.result = {}
+
+    def start(self):
+        import rospy
+        from lfd_task_planner.robot_model import expand_xacro, RobotModel
+        self.urdf = expand_xacro(self.xacro)
+        self.model = RobotModel.from_xml(self.urdf)
+        rospy.set_param(f"{self.ns}/robot_description", self.urdf)
+        rospy.set_param(f"{self.ns}/robot_description_semantic", self.srdf.read_text())
+        ns = f"__ns:={self.ns}"
+        tf = ["/tf:=" + self.ns + "/tf", "/tf_static:=" + self.ns + "/tf_static"]
+        specs = [("lfd_scene_sync", "scene_server_node", [ns]),
+                 ("lfd_task_planner", "kinematics_node", [ns]),
+                 ("lfd_task_planner", "task_planner_node", [ns, f"_grasp_data:={self.grasp}"]),
+                 ("lfd_robot_control", "control_server_node", [ns, "_backend:=simulated"]),
+                 ("robot_state_publisher", "robot_state_publisher", [ns] + tf),
+                 ("lfd_bridge", "tcp_bridge_node", [ns, f"_tcp_port:={self.port}",
+                                                   f"_task_library:={self.log_dir / ('tasks_' + self.name)}"])]
+        for pkg, exe, args in specs:
+            node = Node(self.master, pkg, exe, args, name=f"{exe}_{self.name}").start()
+            self.nodes.append(node)
+        for node, service in zip(self.nodes, ["get_planning_scene", "compute_ik", "compute_motion_plan_from_task",
+                                              "joint_path_command", None, "start_recording"]):
+            if service:
+                node.wait_for_service(f"{self.ns}/{service}", timeout=180)
+        progress(f"{self.ns}: scene server, kinematics, task planner, control server (simulated), "
+                 f"bridge on 127.0.0.1:{self.port}")
+
+    def stop(self):
+        stop_all(self.nodes)
+
+
+def record_and_plan(cell, events, sources):
+    """As the recorder would: over the cell's TCP bridge, sync the workcell, record the
+    demonstration, plan it. Returns (MTDF text, TaskPlanning-like response)."""
+    from lfd_bridge.client import ConnectorClient, RecorderClient
+    from lfd_scene_sync.synchronizer import SceneSynchronizer
+
+    with ConnectorClient(port=cell.port) as client:
+        def send(request):
+            return bool(client.call(f"{cell.ns}/apply_planning_scene", "moveit_msgs/ApplyPlanningScene",
+                                    request, timeout=20).success)
+
+        sync = SceneSynchronizer(send, frame_id="base_link")
+        for source in sources:
+            sync.register(source)
+        first = sync.sync()
+        if not first.success:
+            raise Failure(f"{cell.ns}: the scene server refused the workcell")
+        again = sync.sync()
+        progress(f"{cell.ns}: workcell uploaded over the bridge ({len(first.added)} objects, "
+                 f"{first.bytes} bytes; a second sync sent {again.bytes} bytes)")
+        rec = RecorderClient(client, namespace=cell.ns)
+        for ev in events:
+            kind = ev["event"]
+            unity = ev.get("frame", events[0].get("frame", "ros")) == "unity"
+            pose = (ev.get("position"), ev.get("orientation"))
+            if kind == "start":
+                o = ev["origin"]
+                res = rec.start(ev["task_name"], (o["position"], o["orientation"]), unity_frame=unity,
+                                overwrite=True)
+            elif kind == "grab":
+                res = rec.grab(ev["object"], pose, unity_frame=unity)
+            elif kind == "release":
+                res = rec.release(ev["object"], pose, unity_frame=unity)
+            elif kind == "complete":
+                res = rec.complete()
+            else:
+                continue
+            if not res.success:
+                raise Failure(f"{cell.ns}: recording refused the {kind} event: {res.message}")
+        name = events[0]["task_name"]
+        mtdf_text = rec.get_task(name).mtdf
+        progress(f"{cell.ns}: demonstration recorded through the recording service as task '{name}'")
+        t0 = time.perf_counter()
+        res = rec.plan(name, use_recorded_origin=True, planning_time=30.0, timeout=120)
+        wall = time.perf_counter() - t0
+    return mtdf_text, res, wall
+
+
+def execute(cell, trajectory, timeout_margin=30.0):
+    """joint_path_command on the cell's control server; records joint_states until the
+    robot has reached the last point. Returns (times, positions (N, dof), names)."""
+    import rospy
+    from lfd_msgs.srv import CmdJointTrajectory
+    from sensor_msgs.msg import JointState
+
+    samples, lock = [], threading.Lock()
+
+    def on_state(msg):
+        with lock:
+            samples.append((msg.header.stamp.to_sec() or time.time(), list(msg.name), list(msg.position)))
+
+    sub = rospy.Subscriber(f"{cell.ns}/joint_states", JointState, on_state, queue_size=200)
+    try:
+        time.sleep(0.3)
+        cmd = rospy.ServiceProxy(f"{cell.ns}/joint_path_command", CmdJointTrajectory)
+        reply = cmd(trajectory)
+        if reply.code.val != 1:
+            raise Failure(f"{cell.ns}: joint_path_command refused the trajectory (code {reply.code.val})")
+        duration = trajectory.points[-1].time_from_start.to_sec()
+        goal = np.array(trajectory.points[-1].positions)
+        deadline = time.monotonic() + duration + timeout_margin
+        while time.monotonic() < deadline:
+            time.sleep(0.1)
+            with lock:
+                if not samples:
+                    continue
+                t, names, pos = samples[-1]
+            order = [names.index(n) for n in trajectory.joint_names]
+            if np.abs(np.array(pos)[order] - goal).max() < 1e-4 and len(samples) > 10:
+                break
+        else:
+            raise Failure(f"{cell.ns}: the robot did not reach the trajectory's end in time")
+        time.sleep(0.3)
+    finally:
+        sub.unregister()
+    with lock:
+        names = samples[0][1]
+        order = [names.index(n) for n in trajectory.joint_names]
+        times = np.array([s[0] for s in samples])
+        positions = np.array([np.array(s[2])[order] for s in samples])
+    return times, positions, list(trajectory.joint_names)
+
+
+def placements_from_execution(model, tcp, trajectory, segments, ex_times, ex_positions, objects):
+    """Where each box ended, from the executed joint states: the hand takes a box at the end
+    of its 'close' stage and lets go at the end of 'release' (found in the executed motion
+    by matching the planned point's configuration)."""
+    from lfd_task_planner.transforms import invert
+    poses = {k: v.pose.copy() for k, v in objects.items()}
+    names = list(trajectory.joint_names)
+    held = None
+
+    def executed_state(point):
+        target = np.array(trajectory.points[point].positions)
+        k = int(np.argmin(np.abs(ex_positions - target).max(axis=1)))
+        return dict(zip(names, ex_positions[k]))
+
+    for seg in segments:
+        if seg.stage not in ("close", "release"):
+            continue
+        t_tcp = model.link_transforms(executed_state(seg.last_point))[tcp]
+        if seg.stage == "close":
+            held = (seg.object_id, invert(t_tcp) @ poses[seg.object_id])
+        elif held is not None:
+            poses[held[0]] = t_tcp @ held[1]
+            held = None
+    return poses
+
+
+def run(cells, keep=False, report_dir=None):
+    from lfd_task_planner import mtdf
+    from lfd_task_planner.transforms import pose_to_matrix, rotation_angle_between
+    from .usecase import planner as core_planner
+    from .usecase import workcell
+
+    report_dir = Path(report_dir or REPO / "reports/demo")
+    if report_dir.exists():
+        shutil.rmtree(report_dir)
+    report_dir.mkdir(parents=True)
+    t_start = time.perf_counter()
     master = RosMaster().start()
     os.environ.update(master.env())
-    nodes = []
+    started = []
+    interrupted = {"flag": False}
+
+    def on_sigint(signum, frame):
+        interrupted["flag"] = True
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
     try:
         import rospy
-        from lfd_msgs.srv import GetPositionFK, GetPositionFKRequest, GetPositionIK, GetPositionIKRequest
         progress(f"rosmaster on {master.uri}")
         rospy.init_node("lfd_demo", anonymous=True, disable_signals=True)
-        for cell in cells:
-            srdf = REPO / f"robots/{cell}/config/{cell}.srdf"
-            rospy.set_param(f"/{cell}/robot_description", expand_xacro(CELLS[cell]))
-            rospy.set_param(f"/{cell}/robot_description_semantic", srdf.read_text() if srdf.exists() else "")
-            node = Node(master, "lfd_task_planner", "kinematics_node", [f"__ns:=/{cell}"],
-                        name=f"kinematics_{cell}").start()
-            nodes.append(node)
-            node.wait_for_service(f"/{cell}/compute_ik", timeout=120)
-            progress(f"/{cell}: kinematics_node serving compute_ik and compute_fk")
-        print(f"\n| robot | FK of tool0 at a bent pose (m) | IK back (max joint error, rad) | IK round trip (ms) |")
-        print("|---|---|---|---|")
-        for cell in cells:
-            fk = rospy.ServiceProxy(f"/{cell}/compute_fk", GetPositionFK)
-            ik = rospy.ServiceProxy(f"/{cell}/compute_ik", GetPositionIK)
-            q = [0.4, 0.3, -0.2, 0.5, -0.7, 0.3]
-            req = GetPositionFKRequest(fk_link_names=["tool0"])
-            req.header.frame_id = "base_link"
-            model = RobotModel.from_file(CELLS[cell])
-            arm = model.chain("base_link", "tool0").joint_names
-            req.robot_state.joint_state.name, req.robot_state.joint_state.position = arm, q
-            pose = fk(req).pose_stamped[0]
-            ireq = GetPositionIKRequest()
-            ireq.ik_request.group_name, ireq.ik_request.ik_link_name = "manipulator", "tool0"
-            ireq.ik_request.pose_stamped = pose
-            ireq.ik_request.robot_state.joint_state.name = arm
-            ireq.ik_request.robot_state.joint_state.position = [v + 0.05 for v in q]
-            t0 = time.perf_counter()
-            res = ik(ireq)
-            ms = (time.perf_counter() - t0) * 1e3
-            sol = dict(zip(res.solution.joint_state.name, res.solution.joint_state.position))
-            err = max(abs(sol[n] - v) for n, v in zip(arm, q))
-            p = pose.pose.position
-            print(f"| {cell} | ({p.x:.4f}, {p.y:.4f}, {p.z:.4f}) | {err:.2e} | {ms:.2f} |")
+        for i, name in enumerate(cells):
+            cell = Cell(name, i, master, master.log_dir)
+            started.append(cell)
+            cell.start()
+        events = read_events()
+        sources = workcell_sources()
+        objects, origin = workcell()
+        for cell in started:
+            text, res, wall = record_and_plan(cell, events, sources)
+            if res.error_code.val != 1:
+                raise Failure(f"{cell.ns}: planning failed: {res.message}")
+            cell.result.update(mtdf=text, plan=res, wall=wall)
+            progress(f"{cell.ns}: planned {len(res.trajectory.points)} points "
+                     f"({res.trajectory.points[-1].time_from_start.to_sec():.1f} s) in {res.planning_seconds:.2f} s")
+        progress("executing both plans on the simulated controllers (joint_path_command)")
+        errors = []
+
+        def run_cell(cell):
+            try:
+                cell.result["executed"] = execute(cell, cell.result["plan"].trajectory)
+            except Exception as exc:  # noqa: BLE001 - reported below
+                errors.append(exc)
+
+        threads = [threading.Thread(target=run_cell, args=(c,)) for c in started]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        if errors:
+            raise errors[0]
+        task = mtdf.parse(started[0].result["mtdf"])
+        rows = []
+        for cell in started:
+            planner = core_planner(cell.name)
+            plan = cell.result["plan"]
+            ex_t, ex_q, names = cell.result["executed"]
+            final = placements_from_execution(planner.model, planner.tcp, plan.trajectory, plan.segments,
+                                              ex_t, ex_q, objects)
+            worst_p, worst_r = 0.0, 0.0
+            for kf in task.keyframes[1::2]:
+                target = origin @ pose_to_matrix(kf.position, kf.orientation)
+                worst_p = max(worst_p, float(np.linalg.norm(final[kf.object][:3, 3] - target[:3, 3])))
+                worst_r = max(worst_r, rotation_angle_between(final[kf.object][:3, :3], target[:3, :3]))
+            events_at = [(s.last_point, "attach" if s.stage == "close" else "detach", s.object_id,
+                          planner.attach_link) for s in plan.segments if s.stage in ("close", "release")]
+            planned_q = np.array([p.positions for p in plan.trajectory.points])
+            clearance, pair = report.arm_clearance(planner.model, planner.checker.checker._allowed, objects,
+                                                   names, planned_q, events_at, planner.gripper_links)
+            cell.result.update(final=final, placement=(worst_p, worst_r), clearance=(clearance, pair))
+            rows.append((cell.name, plan.planning_seconds, plan.trajectory.points[-1].time_from_start.to_sec(),
+                         len(plan.trajectory.points), clearance, worst_p, worst_r))
+            write_report(report_dir, cell, planner, final, names, ex_t, ex_q)
+        print("\n| robot | planning time (s) | trajectory duration (s) | points | min clearance to obstacles (m) "
+              "| final placement error (mm / rad) |")
+        print("|---|---:|---:|---:|---:|---:|")
+        for name, plan_s, dur, n, clr, ep, er in rows:
+            print(f"| {name} | {plan_s:.3f} | {dur:.2f} | {n} | {clr:.3f} | {ep * 1000:.3f} / {er:.4f} |")
         print()
+        for name, _, _, _, _, ep, er in rows:
+            if ep > 1e-3 or er > 0.01:
+                raise Failure(f"/{name}: a box ended {ep * 1000:.2f} mm / {er:.4f} rad from its place pose")
+        (report_dir / "task.mtdf.yaml").write_text(started[0].result["mtdf"])
+        progress(f"report written to {report_dir} ({time.perf_counter() - t_start:.1f} s in all)")
         if keep:
-            progress("running; Ctrl-C stops everything")
+            progress("running for inspection; in another shell: source scripts/env.sh && "
+                     f"ROS_MASTER_URI={master.uri} rosrun rviz rviz -d src/lfd_demo/rviz/cell.rviz "
+                     f"__ns:=/{cells[0]} /tf:=/{cells[0]}/tf /tf_static:=/{cells[0]}/tf_static ; Ctrl-C stops")
             while True:
                 time.sleep(1.0)
         return 0
     except KeyboardInterrupt:
+        progress("interrupted")
         return 130
+    except Failure as exc:
+        progress(f"FAILED: {exc}")
+        return 1
     finally:
-        for node in reversed(nodes):
-            node.stop()
+        signal.signal(signal.SIGINT, previous)
+        stop_all([node for cell in started for node in cell.nodes])
         master.stop()
         progress("stopped every process it started")
 
 
+def write_report(folder, cell, planner, final, names, ex_t, ex_q):
+    """Pictures, the joint plot and the trajectories (planned and executed) of one cell."""
+    plan = cell.result["plan"]
+    last = dict(zip(names, ex_q[-1]))
+    report.render(folder / f"{cell.name}_final.png", f"{cell.name}: final state (executed)",
+                  report.robot_meshes(planner.model, last) + report.object_meshes(
+                      {k: _with_pose(v, final[k]) for k, v in _objects().items()}))
+    stack = {k: _with_pose(v, final[k]) for k, v in _objects().items() if k != "table"}
+    centre = np.mean([p.pose[:3, 3] for p in stack.values()], axis=0)
+    report.render(folder / f"{cell.name}_stack.png", f"{cell.name}: the stack", report.object_meshes(stack),
+                  focus=centre, elev=12)
+    report.plot_joints(folder / f"{cell.name}_joints.png", f"{cell.name}: executed joint positions",
+                       ex_t - ex_t[0], ex_q, names)
+    pts = plan.trajectory.points
+    report.write_yaml(folder / f"{cell.name}_planned_trajectory.yaml", {
+        "segments": [{"keyframe": s.keyframe_index, "type": s.keyframe_type, "object": s.object_id,
+                      "stage": s.stage, "points": [s.first_point, s.last_point]} for s in plan.segments],
+        **report.trajectory_dict(plan.trajectory.joint_names, [p.time_from_start.to_sec() for p in pts],
+                                 np.array([p.positions for p in pts]), np.array([p.velocities for p in pts]))})
+    report.write_yaml(folder / f"{cell.name}_executed_joint_states.yaml",
+                      report.trajectory_dict(names, ex_t - ex_t[0], ex_q))
+    (folder / f"{cell.name}_summary.json").write_text(json.dumps({
+        "planning_seconds": plan.planning_seconds, "points": len(pts),
+        "duration": pts[-1].time_from_start.to_sec(), "clearance_m": cell.result["clearance"][0],
+        "placement_error_m": cell.result["placement"][0], "placement_error_rad": cell.result["placement"][1]},
+        indent=2))
+
+
+_OBJECTS = {}
+
+
+def _objects():
+    if not _OBJECTS:
+        from .usecase import workcell
+        _OBJECTS.update(workcell()[0])
+    return _OBJECTS
+
+
+def _with_pose(obj, pose):
+    from lfd_task_planner.task_planner import WorldObject
+    return WorldObject(obj.id, pose, obj.shapes)
+
+
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--robots", default=",".join(CELLS), help="comma-separated cells")
-    parser.add_argument("--keep", action="store_true", help="keep running for inspection")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--robots", default=",".join(CELLS), help="comma-separated cells (default: both)")
+    parser.add_argument("--keep", action="store_true", help="keep everything running for inspection")
+    parser.add_argument("--report", default=None, help="report folder (default reports/demo)")
     args = parser.parse_args(argv)
     cells = [c for c in args.robots.split(",") if c]
     unknown = [c for c in cells if c not in CELLS]
     if unknown:
-        parser.error(f"unknown robot(s) {unknown}; known: {sorted(CELLS)}")
-    return run(cells, args.keep)
+        parser.error(f"unknown robot(s) {unknown}; known: {list(CELLS)}")
+    return run(cells, args.keep, args.report)
 
 
 if __name__ == "__main__":

@@ -41,6 +41,17 @@ def _stop_process_group(proc, grace=5.0):
             continue
 
 
+def stop_all(items):
+    """Stop many Nodes (or a RosMaster) at once: each stop runs in its own thread, so the
+    grace periods overlap instead of adding up."""
+    import threading
+    threads = [threading.Thread(target=item.stop) for item in items]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+
+
 class RosMaster:
     """A rosmaster process on its own port, with its own ROS_HOME for logs."""
 
