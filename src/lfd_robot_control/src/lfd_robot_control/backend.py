@@ -1,0 +1,70 @@
+"""What every controller back-end offers the server, and the state it reports."""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import simple_message as sm
+
+
+class BackendError(RuntimeError):
+    """The back-end cannot take the command now (e.g. no connection to the controller)."""
+
+
+@dataclass
+class RobotStatus:
+    """industrial_msgs/RobotStatus values (TriState -1/0/1, RobotMode -1/1/2)."""
+    in_motion: int = sm.TRI_UNKNOWN
+    motion_possible: int = sm.TRI_UNKNOWN
+    in_error: int = sm.TRI_UNKNOWN
+    error_code: int = 0
+    e_stopped: int = sm.TRI_UNKNOWN
+    drives_powered: int = sm.TRI_UNKNOWN
+    mode: int = sm.MODE_UNKNOWN
+
+    def as_tuple(self):
+        return (self.in_motion, self.motion_possible, self.in_error, self.error_code,
+                self.e_stopped, self.drives_powered, self.mode)
+
+
+@dataclass
+class RobotState:
+    """positions/velocities in JointSet order (velocities None when the controller does
+    not report them); desired_* = where the running trajectory wants the robot now (None
+    when idle); known False until the controller reported a first position."""
+    positions: np.ndarray
+    velocities: object = None
+    status: RobotStatus = field(default_factory=RobotStatus)
+    desired_positions: object = None
+    desired_velocities: object = None
+    trajectory_time: float = 0.0
+    known: bool = True
+
+
+class Backend:
+    """Interface: start(trajectory) begins a validated Trajectory from the current state
+    (the server stops a running one first); stop() halts now and returns whether the
+    controller confirmed; busy() says whether a trajectory runs; state() -> RobotState;
+    ready() says whether commands can be taken (with the reason when not)."""
+    name = "abstract"
+
+    def ready(self):
+        return True, ""
+
+    def start(self, trajectory):
+        raise NotImplementedError
+
+    def stop(self):
+        raise NotImplementedError
+
+    def busy(self):
+        raise NotImplementedError
+
+    def state(self):
+        raise NotImplementedError
+
+    def info(self):
+        """(controller model, address) for get_robot_info."""
+        return self.name, ""
+
+    def close(self):
+        pass
