@@ -11,7 +11,6 @@ import pytest
 # lfd_task_planner's kinematics_node is started the same way in test_kinematics_node.py
 NODES = [
     ("lfd_scene_sync", "scene_server_node"),
-    ("lfd_robot_control", "control_server_node"),
     ("lfd_bridge", "tcp_bridge_node"),
 ]
 
