@@ -3,7 +3,6 @@ and rviz started with rosrun in the cell's namespace, a screenshot taken and kep
 test-artifacts/, and the robot's colour found where the empty view shows only the grid."""
 import shutil
 import subprocess
-import threading
 import time
 from pathlib import Path
 
@@ -64,41 +63,40 @@ def robot_pixels(img):
 
 
 def test_rviz_draws_the_robot(xvfb, rosrun, rospy_client):
-    from sensor_msgs.msg import JointState
-
-    xacro, _, _ = usecase.cell_paths("gp8")
+    """A running cell: control server (simulated) publishing joint_states, scene server with
+    the use-case workcell publishing its markers, robot_state_publisher, and rviz."""
+    xacro, srdf, _ = usecase.cell_paths("gp8")
     rospy_client.set_param("/gp8/robot_description", expand_xacro(xacro))
+    rospy_client.set_param("/gp8/robot_description_semantic", srdf.read_text())
     remaps = ["__ns:=/gp8", "/tf:=/gp8/tf", "/tf_static:=/gp8/tf_static"]
+    control = rosrun("lfd_robot_control", "control_server_node", "__ns:=/gp8", name="control_gp8")
+    scene = rosrun("lfd_scene_sync", "scene_server_node", "__ns:=/gp8",
+                   "_scene_file:=package://lfd_scene_sync/scenes/usecase_workcell.yaml", name="scene_gp8")
+    control.wait_for_service("/gp8/joint_path_command", timeout=60)
+    scene.wait_for_service("/gp8/get_planning_scene", timeout=60)
     rosrun("robot_state_publisher", "robot_state_publisher", *remaps, name="rsp_gp8")
-    pub = rospy_client.Publisher("/gp8/joint_states", JointState, queue_size=1)
-    names = ["joint_1_s", "joint_2_l", "joint_3_u", "joint_4_r", "joint_5_b", "joint_6_t",
-             "joint_left_finger", "joint_right_finger"]
-    stop = threading.Event()
+    view = rosrun("rviz", "rviz", "-d", str(REPO / "src/lfd_demo/rviz/cell.rviz"), *remaps, name="rviz_gp8",
+                  env={"DISPLAY": xvfb, "LIBGL_ALWAYS_SOFTWARE": "1"})
+    ARTIFACTS.mkdir(exist_ok=True)
+    deadline = time.monotonic() + 60
+    robot, boxes = 0, 0
+    while time.monotonic() < deadline:
+        time.sleep(1.0)
+        assert view.alive(), view.log_text()
+        img = screenshot(xvfb)
+        robot, boxes = robot_pixels(img), box_pixels(img)
+        if robot > 3000 and boxes > 50:
+            break
+    img.save(ARTIFACTS / "rviz_gp8.png")
+    assert robot > 3000, f"only {robot} robot-coloured pixels; see {ARTIFACTS / 'rviz_gp8.png'}"
+    assert boxes > 50, f"the workcell's red/yellow/green boxes hardly show ({boxes} pixels)"
 
-    def publish():
-        while not stop.is_set():
-            msg = JointState(name=names, position=[0.3, 0.3, -0.2, 0.0, -0.8, 0.0, 0.005, -0.005])
-            msg.header.stamp = rospy_client.Time.now()
-            pub.publish(msg)
-            time.sleep(0.1)
 
-    thread = threading.Thread(target=publish, daemon=True)
-    thread.start()
-    try:
-        view = rosrun("rviz", "rviz", "-d", str(REPO / "src/lfd_demo/rviz/cell.rviz"), *remaps, name="rviz_gp8",
-                      env={"DISPLAY": xvfb, "LIBGL_ALWAYS_SOFTWARE": "1"})
-        ARTIFACTS.mkdir(exist_ok=True)
-        deadline = time.monotonic() + 60
-        best = 0
-        while time.monotonic() < deadline:
-            time.sleep(1.0)
-            assert view.alive(), view.log_text()
-            img = screenshot(xvfb)
-            best = robot_pixels(img)
-            if best > 3000:
-                break
-        img.save(ARTIFACTS / "rviz_gp8.png")
-        assert best > 3000, f"only {best} robot-coloured pixels; see {ARTIFACTS / 'rviz_gp8.png'}"
-    finally:
-        stop.set()
-        thread.join(2)
+def box_pixels(img):
+    """Pixels of the red, yellow or green boxes drawn from the scene server's markers."""
+    a = np.asarray(img).astype(int)
+    r, g, b = a[..., 0], a[..., 1], a[..., 2]
+    red = (r > 150) & (g < 90) & (b < 90)
+    yellow = (r > 150) & (g > 130) & (b < 80)
+    green = (g > 120) & (r < 90) & (b < 100)
+    return int((red | yellow | green).sum())
