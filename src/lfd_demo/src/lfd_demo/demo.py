@@ -20,11 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from . import report
-from .processes import Node, RosMaster, stop_all
+from .processes import Node, RosMaster, free_port, stop_all
 from .usecase import CELLS, REPO, WORKCELL, cell_paths
 
 EVENTS = REPO / "src/lfd_demo/data/usecase_demonstration.jsonl"
-FIRST_BRIDGE_PORT = 10000
 
 
 def progress(msg):
@@ -65,7 +64,7 @@ class Cell:
 
     def __init__(self, name, index, master, log_dir):
         self.name, self.ns = name, f"/{name}"
-        self.port = FIRST_BRIDGE_PORT + index
+        self.port = free_port()
         self.master, self.log_dir = master, log_dir
         self.xacro, self.srdf, self.grasp = cell_paths(name)
         self.nodes = []
