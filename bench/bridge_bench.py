@@ -120,7 +120,7 @@ def main():
     try:
         import rospy
         from lfd_bridge.client import ConnectorClient
-        from lfd_msgs.msg import CollisionObject, MoveItErrorCodes
+        from lfd_msgs.msg import MoveItErrorCodes
         from lfd_msgs.srv import GetPositionFK, GetPositionFKRequest
         from sensor_msgs.msg import JointState
 

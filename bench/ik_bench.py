@@ -18,7 +18,6 @@ What is measured (see bench/README.md for the reasoning):
  5. Targets: pass/fail.
 """
 import argparse
-import inspect
 import math
 import os
 import platform

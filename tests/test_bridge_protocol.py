@@ -453,7 +453,7 @@ def test_service_calls_answer_by_srv_id_or_error_naming_the_call(bridge):
 
 
 def test_default_response_on_error_completes_the_callers_await(bridge):
-    from std_srvs.srv import SetBoolRequest, SetBoolResponse
+    from std_srvs.srv import SetBoolRequest
     server, graph = bridge(default_response_on_error=True)
     c = connect(server)
     c.register_service("/add", "std_srvs/SetBool")

@@ -1,5 +1,6 @@
 """The set-up step produced a usable environment: Debian's numerics under the venv, the
 pinned PyPI packages on top, and the ROS tools every later test relies on."""
+import os
 import shutil
 import subprocess
 import sys
@@ -9,7 +10,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_runs_inside_project_venv_over_debian_python():
-    assert Path(sys.prefix).resolve() == (REPO / ".venv").resolve() or "LFD_VENV" in __import__("os").environ
+    expected = Path(os.environ.get("LFD_VENV", REPO / ".venv")).resolve()
+    assert Path(sys.prefix).resolve() == expected
     assert sys.base_prefix == "/usr", "the venv must be made from Debian's /usr/bin/python3"
 
 

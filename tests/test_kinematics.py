@@ -165,8 +165,8 @@ def test_numeric_ik_reaches_poses_within_limits(cell):
 
 
 def test_non_opw_chain_falls_back_to_numeric(cell):
-    """A chain without a spherical wrist (base to link_4 plus a shifted joint) is refused
-    by the analytic derivation with the reason, and solved numerically."""
+    """A chain the OPW class does not cover (base to link_4: four joints) is refused by the
+    analytic derivation with the reason, and falls back to the numeric solver."""
     _, model, _ = cell
     chain = model.chain("base_link", "link_4_r" if "link_4_r" in model.links else "link_4")
     with pytest.raises(opw.NotOpwError, match="6 revolute"):

@@ -4,7 +4,6 @@ apply_planning_scene, and the action with feedback and cancel."""
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from lfd_demo import usecase
