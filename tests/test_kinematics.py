@@ -185,3 +185,26 @@ def test_bad_descriptions_are_named():
     model = RobotModel.from_file(CELLS["gp8"])
     with pytest.raises(RobotModelError, match="not below"):
         model.chain("tool0", "base_link")
+
+
+def test_offset_wrist_uses_numeric_ik():
+    """A 6-axis arm whose wrist axes do not meet (joint 6 moved 3 cm sideways) is not OPW:
+    the derivation says so, and the numeric solver reaches its poses within limits."""
+    from lfd_task_planner.robot_model import expand_xacro
+    xml = expand_xacro(CELLS["gp8"])
+    start = xml.index('<joint name="joint_6_t"')
+    end = xml.index("</joint>", start)
+    block = xml[start:end]
+    shifted = block.replace('xyz="0 0 0"', 'xyz="0 0.03 0"', 1)
+    assert shifted != block
+    model = RobotModel.from_xml(xml[:start] + shifted + xml[end:])
+    kin = ArmKinematics(model)
+    assert kin.method == "numeric" and "do not intersect" in kin.reason
+    solved = 0
+    for q in random_configs(kin.chain, 20, seed=21):
+        t = kin.chain.fk(q)
+        sols = kin.ik(t, seed=np.zeros(6), timeout=0.5)
+        if sols:
+            solved += 1
+            assert np.abs(kin.chain.fk(sols[0])[:3, 3] - t[:3, 3]).max() < 1e-6
+    assert solved >= 19
