@@ -47,3 +47,28 @@ def processes_with(entry):
             except OSError:
                 continue
     return found
+
+
+def test_demo_ctrl_c_stops_everything(tmp_path):
+    """Ctrl-C while the robots move: the demo exits with 130 and leaves no process behind."""
+    import signal
+    import time
+    proc = subprocess.Popen([sys.executable, "-m", "lfd_demo.demo", "--robots", "gp8", "--report",
+                             str(tmp_path / "r")], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=os.environ)
+    lines, uri = [], None
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        assert line, "".join(lines)
+        lines.append(line)
+        if "rosmaster on " in line:
+            uri = line.split("rosmaster on ")[1].strip()
+        if "executing" in line:
+            break
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    rest, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130, "".join(lines) + rest
+    assert "stopped every process it started" in rest
+    assert uri and not processes_with(f"ROS_MASTER_URI={uri}")

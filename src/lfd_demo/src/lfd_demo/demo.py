@@ -267,7 +267,7 @@ def run(cells, keep=False, report_dir=None):
             except Exception as exc:  # noqa: BLE001 - reported below
                 errors.append(exc)
 
-        threads = [threading.Thread(target=run_cell, args=(c,)) for c in started]
+        threads = [threading.Thread(target=run_cell, args=(c,), daemon=True) for c in started]
         for t in threads:
             t.start()
         for t in threads:
