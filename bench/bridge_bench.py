@@ -20,28 +20,10 @@ import threading
 import time
 from pathlib import Path
 
+from markdown import out, table
+
 REPO = Path(__file__).resolve().parents[1]
 MB = 1e6
-
-
-def out(*args):
-    print(*args, flush=True)
-
-
-def table(headers, rows, align=None):
-    cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    align = align or ["l"] + ["r"] * (len(headers) - 1)
-
-    def fmt(r):
-        return "| " + " | ".join(c.ljust(w) if a == "l" else c.rjust(w)
-                                 for c, w, a in zip(r, widths, align)) + " |"
-    out(fmt(cells[0]))
-    out("|" + "|".join(("-" * (w + 1) + ":") if a == "r" else (":" + "-" * (w + 1))
-                       for w, a in zip(widths, align)) + "|")
-    for r in cells[1:]:
-        out(fmt(r))
-    out()
 
 
 def pct(values, q):

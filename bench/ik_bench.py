@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from markdown import out, table
+
 REPO = Path(__file__).resolve().parents[1]
 CELLS = {"gp8": REPO / "robots/gp8/urdf/gp8_cell.xacro",
          "irb1600": REPO / "robots/irb1600/urdf/irb1600_cell.xacro"}
@@ -42,27 +44,6 @@ TRACIK_EPS = 1e-6
 
 
 # ------------------------------------------------------------------------------- helpers
-def out(*args):
-    print(*args, flush=True)
-
-
-def table(headers, rows, align=None):
-    """Markdown table with aligned columns (first column left, the rest right)."""
-    cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    align = align or ["l"] + ["r"] * (len(headers) - 1)
-
-    def fmt(r):
-        return "| " + " | ".join(c.ljust(w) if a == "l" else c.rjust(w)
-                                 for c, w, a in zip(r, widths, align)) + " |"
-    sep = "|" + "|".join(("-" * (w + 1) + ":") if a == "r" else (":" + "-" * (w + 1))
-                         for w, a in zip(widths, align)) + "|"
-    out(fmt(cells[0]))
-    out(sep)
-    for r in cells[1:]:
-        out(fmt(r))
-
-
 def pose_errors(t_got, t_want):
     """Position (m) and orientation (rad) errors of (M,4,4) against (M,4,4); the angle
     from atan2(|sin|, cos) so that it stays accurate near zero."""

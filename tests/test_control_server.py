@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from polling import wait_for
 import yaml
 
 from lfd_demo.processes import free_port
@@ -31,13 +32,6 @@ def gp8_urdf():
     return expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro")
 
 
-def wait_for(cond, timeout=5.0, step=0.01):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(step)
-    return False
 
 
 class Robot:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from polling import wait_for
 
 from lfd_robot_control import simple_message as sm
 from lfd_robot_control.connection import listen
@@ -21,13 +22,6 @@ from lfd_robot_control.sm_controller import SimController
 REPO = Path(__file__).resolve().parents[1]
 
 
-def wait_for(cond, timeout=5.0, step=0.005):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(step)
-    return False
 
 
 # --- wire format --------------------------------------------------------------------------
