@@ -19,7 +19,7 @@ APT_PACKAGES=(
   python3-rostopic python3-rosmsg python3-rosnode python3-rosparam python3-rospkg
   python3-actionlib python3-actionlib-msgs
   # common message packages
-  python3-std-msgs python3-std-srvs python3-geometry-msgs python3-sensor-msgs
+  python3-std-msgs python3-std-srvs python3-geometry-msgs python3-sensor-msgs python3-diagnostic-msgs
   python3-shape-msgs python3-trajectory-msgs python3-visualization-msgs
   libactionlib-msgs-dev libvisualization-msgs-dev
   # transforms, kinematics, robot model

@@ -326,7 +326,7 @@ def test_simple_message_backend_end_to_end(control_server, rosrun, tmp_path):
     r.wait_states()
     assert wait_for(lambda: r.last_status() == (0, 1, 0, 0, 0, 1, 2), 2.0)
     info = r.info()
-    assert info.controller.model == "simple_message controller" and str(mp) in info.controller.address
+    assert info.controller.model == "ROS-Industrial simple_message controller (streaming)" and str(mp) in info.controller.address
     t = np.linspace(0, 0.6, 13)
     pos = np.zeros((13, 8))
     pos[:, 0] = np.linspace(0, 0.3, 13)
@@ -397,14 +397,17 @@ def test_controller_killed_mid_trajectory_then_restarted(control_server, tmp_pat
         time.sleep(0.5)
         procs.append(start_controller(mp, sp, rec2))                          # back again
         t_up = time.monotonic()
-        assert wait_for(lambda: r.last_status()[2] == 0, 3.0)
+        assert wait_for(lambda: r.last_status()[1] == 1, 3.0)                 # motion possible again
         assert time.monotonic() - t_up < 1.5                                  # back-off capped at 0.5 s
+        st = r.last_status()
+        assert st[2] == 1 and st[3] == -1002          # the cut trajectory stays reported until the next one
         time.sleep(0.5)
         assert read_record(rec2) == []                                        # no stale points
         here = r.position()
         assert np.allclose(here[:6], 0.0)                                     # the restarted controller
         t, pos = ramp(here, -0.1, 0.4, 9)
         assert r.send(JOINTS, t, pos) == Code.SUCCESS
+        assert wait_for(lambda: r.last_status()[2:4] == (0, 0), 1.0)          # accepted: the error clears
         assert wait_for(lambda: np.allclose(r.position(), pos[-1], atol=1e-6), 3.0)
         got = read_record(rec2)
         assert [x["sequence"] for x in got] == list(range(9))

@@ -16,7 +16,7 @@ from lfd_robot_control import simple_message as sm
 from lfd_robot_control.connection import listen
 from lfd_robot_control.joints import JointSet
 from lfd_robot_control.server import ControlServer
-from lfd_robot_control.sm_client import ERROR_NOT_CONNECTED, SimpleMessageBackend
+from lfd_robot_control.sm_client import ERROR_CONNECTION_LOST, ERROR_NOT_CONNECTED, SimpleMessageBackend
 from lfd_robot_control.sm_controller import SimController
 
 REPO = Path(__file__).resolve().parents[1]
@@ -377,10 +377,14 @@ def test_reconnects_with_backoff_and_sends_no_stale_points(controller, client, j
     assert wait_for(lambda: b.ready()[0], 3.0)
     time.sleep(0.3)
     assert ctl2.received == [] and b.points_sent == sent_before      # nothing stale
-    assert b.state().status.in_error == 0
+    # the cut trajectory stays visible until the next accepted one
+    st = b.state().status
+    assert (st.in_error, st.error_code) == (1, ERROR_CONNECTION_LOST)
+    assert "motion connection dropped" in b.fault()[1]
     assert "trajectory aborted" in caplog.text and "rest is discarded" in caplog.text
     t, pos = ramp(joints, b.state().positions, 0.1, 0.3, 7)
     assert run(server, joints, t, pos).ok
+    assert b.state().status.in_error == 0 and b.fault() is None
     assert wait_for(lambda: not b.busy(), 3.0)
     assert [r["sequence"] for r in ctl2.received] == list(range(7))
     assert b.connects["motion"] == 2 and b.connects["state"] == 2

@@ -66,5 +66,18 @@ class Backend:
         """(controller model, address) for get_robot_info."""
         return self.name, ""
 
+    def fault(self):
+        """(error_code, reason) of the last refusal or abort, None when there is none."""
+        return None
+
+    def enable(self):
+        """robot_enable: make the controller take motion commands; (ok, message)."""
+        return True, f"{self.name}: no enabling needed"
+
+    def disable(self):
+        """robot_disable: stop, and make the controller refuse motion where it can; (ok, message)."""
+        ok = self.stop()
+        return ok, "stopped" if ok else "stop not confirmed by the controller"
+
     def close(self):
         pass

@@ -20,7 +20,16 @@ Differences from industrial_robot_client, on purpose:
   STOP) instead of being ignored;
 - joints of robot_description that are not controller joints (the gripper fingers) have no
   controller behind them here: they are reported at their commanded value, i.e. the
-  trajectory's position at the current trajectory time, held after a stop or the end.
+  trajectory's position at the current trajectory time, held after a stop or the end;
+- start() returns once the controller acknowledged the first point (a refusal of it is the
+  service's FAILURE), and a later refusal or a lost connection latches `in_error` with an
+  error code and the reason (`fault()`) until the next accepted trajectory.
+Like the reference client, any well-formed reply frame counts as the reply to the point
+in flight (a header-only reply included); a reply that carries a JOINT_TRAJ_PT payload of
+another sequence number is a late reply to an aborted trajectory and is ignored.
+
+Subclasses (one per controller protocol, each in its own module) override the hooks:
+`_make_stream`, `_send_stream`, `_motion_frame`, `_send_stop`, `_state_message`, `info`.
 """
 import logging
 import math
@@ -37,19 +46,28 @@ from .interpolation import Sampler
 
 log = logging.getLogger("lfd_robot_control.sm_client")
 
-ERROR_NOT_CONNECTED = -1001     # robot_status.error_code while a controller connection is down
+# robot_status.error_code values of the client's own (vendor codes are positive)
+ERROR_NOT_CONNECTED = -1001     # a controller connection is down
+ERROR_CONNECTION_LOST = -1002   # a trajectory was cut short by a lost motion connection
+ERROR_REFUSED = -1003           # the controller refused a point (FAILURE reply)
+ERROR_BUSY_TIMEOUT = -1004      # the controller stayed busy far beyond the trajectory's timing
+ERROR_NO_REPLY = -1005          # no reply from the controller within ~reply_timeout
 DEFAULT_VELOCITY = 0.1          # JOINT_TRAJ_PT velocity when a point has no velocities
 
 
 class _Stream:
-    """One trajectory being streamed."""
+    """One trajectory on its way to the controller: the points in controller slots, which
+    of them were sent and acknowledged, and the desired state over time."""
 
     def __init__(self, backend, trajectory, current):
         self.traj = trajectory
         self.n = len(trajectory)
         self.next = 0                   # index of the next point to send
         self.outstanding = None         # index of the point whose reply we wait for
-        self.t0 = None                  # clock time the first point was sent
+        self.sent_at = 0.0              # clock time the outstanding point went out
+        self.t0 = None                  # clock time of trajectory time 0
+        self.started = threading.Event()    # set when the first point was accepted, or on failure
+        self.error = None               # why the trajectory never started
         times, pos, vel = trajectory.times, trajectory.positions, trajectory.velocities
         if times[0] > 0:
             times = np.concatenate([[0.0], times])
@@ -69,21 +87,40 @@ class _Stream:
         self.slots = slots
         self.ctrl = ctrl
         self.vmax = vmax
+        self.to_controller = backend._to_controller
+
+    def joints(self, i):
+        """Point i's positions in controller slots (placeholders 0.0), in controller units."""
+        p = self.traj.positions[i]
+        return self.to_controller([float(p[k]) if k is not None else 0.0 for k in self.slots])
+
+    def velocity_fraction(self, i):
+        """industrial_robot_client's velocity: max |v_i| / vmax_i, clipped to [0, 1]."""
+        if self.traj.velocities is None:
+            return DEFAULT_VELOCITY
+        lim = self.vmax[self.ctrl]
+        known = np.isfinite(lim)
+        if not known.any():
+            return DEFAULT_VELOCITY
+        v = float(np.max(np.abs(self.traj.velocities[i, self.ctrl][known]) / lim[known]))
+        return min(max(v, 0.0), 1.0)
 
     def point(self, i):
-        p = self.traj.positions[i]
-        joints = [float(p[k]) if k is not None else 0.0 for k in self.slots]
-        v = DEFAULT_VELOCITY
-        if self.traj.velocities is not None:
-            lim = self.vmax[self.ctrl]
-            known = np.isfinite(lim)
-            if known.any():
-                v = float(np.max(np.abs(self.traj.velocities[i, self.ctrl][known]) / lim[known]))
-                v = min(max(v, 0.0), 1.0)
-        return sm.JointTrajPt(i, joints, v, float(self.durations[i]))
+        return sm.JointTrajPt(i, self.joints(i), self.velocity_fraction(i), float(self.durations[i]))
 
     def time(self, now):
         return 0.0 if self.t0 is None else now - self.t0
+
+    def reply_deadline(self, i, reply_timeout):
+        """Latest clock time for the reply to point i: a controller may hold it back while
+        its buffer is full, but not beyond the previous point's time plus reply_timeout."""
+        due = 0.0 if self.t0 is None or i == 0 else self.t0 + float(self.traj.times[i - 1])
+        return max(self.sent_at, due) + reply_timeout
+
+    def fail(self, why):
+        if not self.started.is_set():
+            self.error = why
+            self.started.set()
 
     @property
     def all_acknowledged(self):
@@ -91,9 +128,14 @@ class _Stream:
 
 
 class SimpleMessageBackend(Backend):
-    name = "simple_message"
+    """Generic ROS-Industrial controller, points streamed one request at a time."""
+    name = "ros_industrial"
+    title = "ROS-Industrial simple_message controller (streaming)"
+    default_ports = {"motion": 11000, "state": 11002}
+    state_types = (sm.JOINT_POSITION, sm.STATUS, sm.JOINT_FEEDBACK)
+    stream_class = _Stream
 
-    def __init__(self, joints, host="127.0.0.1", motion_port=11000, state_port=11002,
+    def __init__(self, joints, host="127.0.0.1", motion_port=None, state_port=None,
                  byte_order="little", float_width=4, connect_timeout=1.0, backoff_initial=0.1,
                  backoff_max=2.0, reply_timeout=2.0, state_timeout=2.0, initial=None, logger=None,
                  clock=time.monotonic):
@@ -102,8 +144,9 @@ class SimpleMessageBackend(Backend):
                              f"carries at most {sm.MAX_JOINTS}")
         self.joints = joints
         self.host = host
-        self.ports = {"motion": int(motion_port), "state": int(state_port)}
-        self.codecs = {"motion": sm.Codec(byte_order, float_width), "state": sm.Codec(byte_order, float_width)}
+        self.ports = {"motion": int(motion_port or self.default_ports["motion"]),
+                      "state": int(state_port or self.default_ports["state"])}
+        self.codecs = {k: self._make_codec(byte_order, float_width) for k in ("motion", "state")}
         self.connect_timeout = connect_timeout
         self.backoff = (backoff_initial, backoff_max)
         self.reply_timeout = reply_timeout
@@ -119,6 +162,8 @@ class SimpleMessageBackend(Backend):
         self._vel = None
         self._known = False             # a JOINT_POSITION/JOINT_FEEDBACK arrived on this connection
         self._ctrl_status = None        # last sm.Status
+        self._status_time = -math.inf   # clock time it arrived
+        self._fault = None              # (error_code, reason), latched until the next accepted trajectory
         self._up = {"motion": False, "state": False}
         self._stream = None
         self._pending = []              # commands for the motion thread
@@ -133,6 +178,26 @@ class SimpleMessageBackend(Backend):
         for t in self._threads:
             t.start()
 
+    # protocol hooks -----------------------------------------------------------------------
+    def _make_codec(self, byte_order, float_width):
+        return sm.Codec(byte_order, float_width)
+
+    def _to_controller(self, values):
+        """ROS joint values (controller slots) -> the values the controller expects."""
+        return values
+
+    def _from_controller(self, values):
+        """The controller's joint values -> ROS joint values (controller slots)."""
+        return values
+
+    def _make_stream(self, trajectory, current):
+        return self.stream_class(self, trajectory, current)
+
+    @property
+    def start_timeout(self):
+        """How long start() waits for the controller to take the first point."""
+        return self.reply_timeout + 1.0
+
     # the Backend interface ---------------------------------------------------------------
     def ready(self):
         with self._lock:
@@ -145,23 +210,38 @@ class SimpleMessageBackend(Backend):
             return True, ""
 
     def start(self, trajectory):
+        """Queue the trajectory for the motion thread; return once the controller took its
+        first point. BackendError (nothing keeps running) when it refused or never answered."""
         ok, why = self.ready()
         if not ok:
             raise BackendError(why)
         with self._lock:
-            stream = _Stream(self, trajectory, self._current_positions(self.clock()))
+            stream = self._make_stream(trajectory, self._current_positions(self.clock()))
             self._pending.append(("run", stream))
         self._wake()
+        if not stream.started.wait(self.start_timeout):
+            with self._lock:
+                self._pending = [c for c in self._pending if not (c[0] == "run" and c[1] is stream)]
+            why = f"no reply from the controller to the first point within {self.start_timeout:.1f} s"
+            self._abort_stream(why, ERROR_NO_REPLY, only=stream)
+            stream.fail(why)
+        if stream.error is not None:
+            raise BackendError(stream.error)
 
     def stop(self):
         done, result = threading.Event(), {}
         with self._lock:
             self._freeze(self.clock())
-            self._stream = None
+            stream, self._stream = self._stream, None
+            for c in self._pending:
+                if c[0] == "run":
+                    c[1].fail("stopped before it started")
             self._pending = [c for c in self._pending if c[0] != "run"]
             if not self._up["motion"]:
                 return False
             self._pending.append(("stop", done, result))
+        if stream is not None:
+            stream.fail("stopped before the controller took the first point")
         self._wake()
         done.wait(self.reply_timeout + 1.0)
         return bool(result.get("ok", False))
@@ -189,6 +269,8 @@ class SimpleMessageBackend(Backend):
             else:
                 status = RobotStatus(in_motion=sm.TRI_UNKNOWN, motion_possible=sm.TRI_FALSE,
                                      in_error=sm.TRI_TRUE, error_code=ERROR_NOT_CONNECTED)
+            if connected and self._fault is not None:
+                status.in_error, status.error_code = sm.TRI_TRUE, int(self._fault[0])
             desired_p = desired_v = None
             t = 0.0
             stream = self._stream or next((c[1] for c in self._pending if c[0] == "run"), None)
@@ -199,9 +281,13 @@ class SimpleMessageBackend(Backend):
             vel = None if self._vel is None else self._vel.copy()
             return RobotState(pos, vel, status, desired_p, desired_v, t, self._known)
 
+    def fault(self):
+        """(error_code, reason) of the last refusal or abort, None once a trajectory was accepted since."""
+        with self._lock:
+            return self._fault
+
     def info(self):
-        return ("simple_message controller",
-                f"{self.host}:{self.ports['motion']} (motion), {self.ports['state']} (state)")
+        return (self.title, f"{self.host}:{self.ports['motion']} (motion), {self.ports['state']} (state)")
 
     def connected(self):
         with self._lock:
@@ -237,15 +323,31 @@ class SimpleMessageBackend(Backend):
             self._pos[self.aux_index] = s.traj.positions[-1][self.aux_index]
         self._stream = None
 
-    def _abort_stream(self, why):
+    def _accepted(self, stream):
+        """The controller took the first point: the trajectory is accepted."""
+        with self._lock:
+            self._fault = None
+        stream.started.set()
+
+    def _abort_stream(self, why, code=None, only=None):
+        """End the running trajectory here (the rest is not sent); with a code, latch the
+        fault for robot_status until the next accepted trajectory."""
         with self._lock:
             s = self._stream
-            if s is None:
+            if s is None or (only is not None and s is not only):
                 return
             self._freeze(self.clock())
             self._stream = None
+            if code is not None:
+                self._fault = (int(code), why)
+        s.fail(why)
         self.log.error("trajectory aborted (%s): %d of %d points sent; the rest is discarded",
                        why, s.next, s.n)
+
+    def _refused(self, conn, stream, why, code):
+        """A controller refusal: abort the trajectory, latch the fault, stop the robot."""
+        self._abort_stream(why, code, only=stream)
+        self._send_stop(conn)
 
     # plumbing ---------------------------------------------------------------------------
     def _wake(self):
@@ -300,11 +402,12 @@ class SimpleMessageBackend(Backend):
     def _refuse_commands(self):
         self._drain_wake()
         for cmd in self._take_commands():
-            if cmd[0] == "stop":
-                cmd[2]["ok"] = False
-                cmd[1].set()
-            else:
+            if cmd[0] == "run":
+                cmd[1].fail("no connection to the controller's motion port")
                 self.log.error("trajectory dropped: no connection to the controller's motion port")
+            else:
+                cmd[-1]["ok"] = False
+                cmd[-2].set()
 
     # motion connection ----------------------------------------------------------------------
     def _motion_thread(self):
@@ -320,78 +423,104 @@ class SimpleMessageBackend(Backend):
                 conn.close()
                 with self._lock:
                     self._up["motion"] = False
-                self._abort_stream("the motion connection dropped")
+                self._abort_stream("the motion connection dropped", ERROR_CONNECTION_LOST)
                 self._refuse_commands()
 
     def _motion_session(self, conn):
-        codec = conn.codec
         while not self._closed.is_set():
             self._drain_wake()
             for cmd in self._take_commands():
-                if cmd[0] == "stop":
-                    with self._lock:
-                        self._freeze(self.clock())
-                        self._stream = None
-                    cmd[2]["ok"] = self._send_stop(conn)
-                    cmd[1].set()
-                else:
-                    with self._lock:
-                        self._stream = cmd[1]
-            with self._lock:
-                s = self._stream
-                send = s is not None and s.outstanding is None and s.next < s.n
-                if send:
-                    i = s.next
-                    s.outstanding, s.next = i, i + 1
-                    if s.t0 is None:
-                        s.t0 = self.clock()
-            if send:
-                conn.send(codec.pack(s.point(i), sm.SERVICE_REQUEST))
-                self.points_sent += 1
+                self._command(conn, cmd)
+            self._send_stream(conn)
             for frame in conn.poll(0.05, wake=self._wake_r):
                 self._motion_frame(conn, frame)
+            self._check_reply_deadline(conn)
+
+    def _command(self, conn, cmd):
+        if cmd[0] == "stop":
+            with self._lock:
+                self._freeze(self.clock())
+                self._stream = None
+            cmd[2]["ok"] = self._send_stop(conn)
+            cmd[1].set()
+        elif cmd[0] == "run":
+            with self._lock:
+                self._stream = cmd[1]
+
+    def _send_stream(self, conn):
+        """Streaming: the next point once the previous one was answered."""
+        with self._lock:
+            s = self._stream
+            if s is None or s.outstanding is not None or s.next >= s.n:
+                return
+            i = s.next
+            s.outstanding, s.next = i, i + 1
+            s.sent_at = self.clock()
+            if s.t0 is None:
+                s.t0 = s.sent_at
+        conn.send(conn.codec.pack(s.point(i), sm.SERVICE_REQUEST))
+        self.points_sent += 1
+
+    def _check_reply_deadline(self, conn):
+        with self._lock:
+            s = self._stream
+            late = s is not None and s.outstanding is not None and \
+                self.clock() > s.reply_deadline(s.outstanding, self.reply_timeout)
+        if late:
+            self._refused(conn, s, f"no reply from the controller to point {s.outstanding}", ERROR_NO_REPLY)
+
+    def _reply_sequence(self, codec, frame):
+        """The sequence a JOINT_TRAJ_PT reply carries, None when it carries none (header-only
+        or another type), which the reference client accepts as the reply too."""
+        if frame.msg_type != sm.JOINT_TRAJ_PT or len(frame.payload) != codec.payload_size(sm.JOINT_TRAJ_PT):
+            return None
+        return codec.decode(frame).sequence
+
+    def _answer_request(self, conn, frame):
+        """A request from the controller: PING is answered SUCCESS, anything else FAILURE."""
+        code = sm.SUCCESS if frame.msg_type == sm.PING else sm.FAILURE
+        conn.send(conn.codec.reply(frame, code, b"" if code == sm.FAILURE else None))
 
     def _motion_frame(self, conn, frame):
         if frame.comm_type == sm.SERVICE_REQUEST:
-            code = sm.SUCCESS if frame.msg_type == sm.PING else sm.FAILURE
-            conn.send(conn.codec.reply(frame, code, b"" if code == sm.FAILURE else None))
+            self._answer_request(conn, frame)
             return
-        if frame.msg_type != sm.JOINT_TRAJ_PT or frame.comm_type != sm.SERVICE_REPLY:
+        if frame.comm_type != sm.SERVICE_REPLY:
             return
-        try:
-            pt = conn.codec.decode(frame)
-        except sm.SimpleMessageError as exc:
-            self.log.warning("%s: bad reply dropped: %s", conn.name, exc)
-            return
+        seq = self._reply_sequence(conn.codec, frame)
         with self._lock:
             s = self._stream
-            if s is None or s.outstanding is None or pt.sequence != s.outstanding:
-                return                      # a reply to a point of an aborted trajectory
-            s.outstanding = None
+            if s is None or s.outstanding is None or (seq is not None and seq != s.outstanding):
+                return                      # unsolicited, or a reply to a point of an aborted trajectory
+            i, s.outstanding = s.outstanding, None
         if frame.reply_code != sm.SUCCESS:
-            self._abort_stream(f"the controller refused point {pt.sequence}")
-            self._send_stop(conn)
+            self._refused(conn, s, f"the controller answered FAILURE to point {i}", ERROR_REFUSED)
+        elif i == 0:
+            self._accepted(s)
 
-    def _send_stop(self, conn):
-        """STOP_TRAJECTORY as a request; True once the controller confirmed it."""
-        codec = conn.codec
-        conn.send(codec.pack(sm.JointTrajPt(sm.STOP_TRAJECTORY), sm.SERVICE_REQUEST))
-        deadline = time.monotonic() + self.reply_timeout
+    def _await_reply(self, conn, accept, timeout):
+        """The first SERVICE_REPLY frame `accept` takes within timeout s (requests from the
+        controller are answered meanwhile), or None."""
+        deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             for frame in conn.poll(deadline - time.monotonic()):
                 if frame.comm_type == sm.SERVICE_REQUEST:
-                    self._motion_frame(conn, frame)
-                    continue
-                if frame.msg_type != sm.JOINT_TRAJ_PT or frame.comm_type != sm.SERVICE_REPLY:
-                    continue
-                try:
-                    pt = codec.decode(frame)
-                except sm.SimpleMessageError:
-                    continue
-                if pt.sequence == sm.STOP_TRAJECTORY:
-                    return frame.reply_code == sm.SUCCESS
-        self.log.error("%s: no reply to STOP_TRAJECTORY within %.1f s", conn.name, self.reply_timeout)
-        return False
+                    self._answer_request(conn, frame)
+                elif frame.comm_type == sm.SERVICE_REPLY and accept(frame):
+                    return frame
+        return None
+
+    def _send_stop(self, conn):
+        """STOP_TRAJECTORY as a request; True once the controller confirmed it (any reply
+        but a late one to a streamed point; a header-only reply counts)."""
+        codec = conn.codec
+        conn.send(codec.pack(sm.JointTrajPt(sm.STOP_TRAJECTORY), sm.SERVICE_REQUEST))
+        frame = self._await_reply(conn, lambda f: self._reply_sequence(codec, f) in (None, sm.STOP_TRAJECTORY),
+                                  self.reply_timeout)
+        if frame is None:
+            self.log.error("%s: no reply to STOP_TRAJECTORY within %.1f s", conn.name, self.reply_timeout)
+            return False
+        return frame.reply_code == sm.SUCCESS
 
     # state connection -----------------------------------------------------------------------
     def _state_thread(self):
@@ -424,10 +553,9 @@ class SimpleMessageBackend(Backend):
         codec = conn.codec
         if frame.comm_type == sm.SERVICE_REPLY:
             return
-        if frame.msg_type not in (sm.JOINT_POSITION, sm.STATUS, sm.JOINT_FEEDBACK):
+        if frame.msg_type not in self.state_types:
             if frame.comm_type == sm.SERVICE_REQUEST:
-                code = sm.SUCCESS if frame.msg_type == sm.PING else sm.FAILURE
-                conn.send(codec.reply(frame, code, b"" if code == sm.FAILURE else None))
+                self._answer_request(conn, frame)
             return
         try:
             msg = codec.decode(frame)
@@ -436,24 +564,39 @@ class SimpleMessageBackend(Backend):
             if frame.comm_type == sm.SERVICE_REQUEST:
                 conn.send(codec.reply(frame, sm.FAILURE, b""))
             return
-        with self._lock:
-            if frame.msg_type == sm.STATUS:
-                self._ctrl_status = msg
-            elif frame.msg_type == sm.JOINT_POSITION:
-                self._set_positions(msg.joints, conn)
-            else:
-                if msg.valid_fields & sm.VALID_POSITION:
-                    self._set_positions(msg.positions, conn)
-                if msg.valid_fields & sm.VALID_VELOCITY:
-                    vel = np.zeros(len(self.joints.names)) if self._vel is None else self._vel
-                    for slot, k in enumerate(self.slot_index):
-                        if k is not None:
-                            vel[k] = msg.velocities[slot]
-                    self._vel = vel
+        self._state_message(conn, frame.msg_type, msg)
         if frame.comm_type == sm.SERVICE_REQUEST:
             conn.send(codec.reply(frame, sm.SUCCESS))
 
+    def _state_message(self, conn, msg_type, msg):
+        with self._lock:
+            if msg_type == sm.STATUS:
+                self._set_status(conn, msg)
+            elif msg_type == sm.JOINT_POSITION:
+                self._set_positions(msg.joints, conn)
+            elif msg_type == sm.JOINT_FEEDBACK:
+                self._set_feedback(msg, conn)
+
+    def _set_status(self, conn, msg):
+        old = self._ctrl_status
+        if msg.in_error == sm.TRI_TRUE and (old is None or old.in_error != sm.TRI_TRUE
+                                             or old.error_code != msg.error_code):
+            self.log.error("%s: the controller reports an error (error_code %d)", conn.name, msg.error_code)
+        self._ctrl_status = msg
+        self._status_time = self.clock()
+
+    def _set_feedback(self, msg, conn):
+        if msg.valid_fields & sm.VALID_POSITION:
+            self._set_positions(msg.positions, conn)
+        if msg.valid_fields & sm.VALID_VELOCITY:
+            vel = np.zeros(len(self.joints.names)) if self._vel is None else self._vel
+            for slot, k in enumerate(self.slot_index):
+                if k is not None:
+                    vel[k] = msg.velocities[slot]
+            self._vel = vel
+
     def _set_positions(self, values, conn):
+        values = self._from_controller(list(values[:len(self.slot_index)]))
         vals = [values[slot] for slot, k in enumerate(self.slot_index) if k is not None]
         if not all(math.isfinite(v) for v in vals):
             self.log.warning("%s: non-finite joint position from the controller ignored", conn.name)

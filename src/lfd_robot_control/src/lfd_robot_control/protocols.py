@@ -1,0 +1,47 @@
+"""The controller protocols the control server can speak, by name: which back-end class,
+which robots need it, and the settings each one takes (so the node can read them as
+parameters without knowing the classes)."""
+from dataclasses import dataclass
+
+from .abb_client import AbbBackend
+from .motoman_client import MotomanBackend
+from .sm_client import SimpleMessageBackend
+from .sm_download import DownloadBackend
+
+COMMON = ("host", "motion_port", "state_port", "byte_order", "float_width", "backoff_max",
+          "reply_timeout", "state_timeout", "initial")
+
+
+@dataclass(frozen=True)
+class Protocol:
+    name: str
+    backend: type
+    robots: str
+    settings: tuple = ()            # keyword arguments of the back-end beyond COMMON
+
+
+PROTOCOLS = {p.name: p for p in (
+    Protocol("ros_industrial", SimpleMessageBackend,
+             "any controller running a generic ROS-Industrial streaming server (industrial_robot_client's "
+             "motion_streaming_interface peer), e.g. Fanuc, Universal Robots ur_driver of old"),
+    Protocol("ros_industrial_download", DownloadBackend,
+             "a generic ROS-Industrial controller that takes whole trajectories "
+             "(industrial_robot_client's motion_download_interface peer)"),
+    Protocol("abb_rapid", AbbBackend, "ABB IRC5 with abb_driver's RAPID server (IRB 1600, IRB 2400, ...)",
+             ("max_points", "path_tolerance", "long_trajectories", "j23_coupled")),
+    Protocol("motoros", MotomanBackend, "Yaskawa Motoman YRC1000 / DX200 / DX100 / FS100 with MotoROS (GP8, ...)",
+             ("robot_id", "busy_margin", "enable_timeout")),
+)}
+
+
+def make_backend(protocol, joints, **settings):
+    """A connected-in-the-background back-end for `protocol`; settings that are None take
+    the protocol's defaults. ValueError names what is wrong."""
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"unknown controller protocol {protocol!r}; one of: {', '.join(PROTOCOLS)}")
+    p = PROTOCOLS[protocol]
+    allowed = set(COMMON) | set(p.settings)
+    unknown = sorted(k for k, v in settings.items() if v is not None and k not in allowed)
+    if unknown:
+        raise ValueError(f"protocol {protocol} does not take {', '.join(unknown)}")
+    return p.backend(joints, **{k: v for k, v in settings.items() if v is not None and k in allowed})

@@ -1,0 +1,66 @@
+"""Reducing a dense joint trajectory to few via points: keep the first and the last point
+and as few others as needed so that moving joint-linearly in time between consecutive kept
+points (what a controller's joint move with a move time does) passes every dropped point
+within a tolerance on each joint. Douglas-Peucker in (time, joints), iterative."""
+import numpy as np
+
+
+def deviation(times, positions, a, b):
+    """Per dropped point between a and b: the largest joint deviation from the time-linear
+    interpolation of points a and b."""
+    if b - a < 2:
+        return np.zeros(0)
+    t = times[a + 1:b]
+    s = ((t - times[a]) / (times[b] - times[a]))[:, None]
+    line = positions[a] + s * (positions[b] - positions[a])
+    return np.max(np.abs(positions[a + 1:b] - line), axis=1)
+
+
+def reduce(times, positions, tolerance):
+    """Sorted indices of the points to keep (always 0 and n-1), each dropped point within
+    `tolerance` (rad or m, per joint) of the time-linear path through the kept ones."""
+    times = np.asarray(times, dtype=float)
+    positions = np.asarray(positions, dtype=float).reshape(len(times), -1)
+    n = len(times)
+    if n <= 2:
+        return list(range(n))
+    keep = {0, n - 1}
+    stack = [(0, n - 1)]
+    while stack:
+        a, b = stack.pop()
+        dev = deviation(times, positions, a, b)
+        if len(dev) == 0:
+            continue
+        k = int(np.argmax(dev))
+        if dev[k] > tolerance:
+            m = a + 1 + k
+            keep.add(m)
+            stack.append((a, m))
+            stack.append((m, b))
+    return sorted(keep)
+
+
+def max_deviation(times, positions, keep):
+    """The largest deviation of any dropped point from the path through `keep` (0 if none)."""
+    times = np.asarray(times, dtype=float)
+    positions = np.asarray(positions, dtype=float).reshape(len(times), -1)
+    worst = 0.0
+    for a, b in zip(keep[:-1], keep[1:]):
+        dev = deviation(times, positions, a, b)
+        if len(dev):
+            worst = max(worst, float(dev.max()))
+    return worst
+
+
+def chunks(n, size):
+    """Index ranges (first, last), inclusive, of at most `size` points each, covering 0..n-1;
+    each range starts at the previous one's last point (the robot is there when it starts)."""
+    if size < 2:
+        raise ValueError("a chunk needs room for at least 2 points")
+    out, first = [], 0
+    while True:
+        last = min(first + size - 1, n - 1)
+        out.append((first, last))
+        if last >= n - 1:
+            return out
+        first = last
