@@ -233,13 +233,14 @@ class SimpleMessageBackend(Backend):
         with self._lock:
             self._freeze(self.clock())
             stream, self._stream = self._stream, None
+            unanswered = int(stream is not None and stream.outstanding is not None)
             for c in self._pending:
                 if c[0] == "run":
                     c[1].fail("stopped before it started")
             self._pending = [c for c in self._pending if c[0] != "run"]
             if not self._up["motion"]:
                 return False
-            self._pending.append(("stop", done, result))
+            self._pending.append(("stop", unanswered, done, result))
         if stream is not None:
             stream.fail("stopped before the controller took the first point")
         self._wake()
@@ -344,10 +345,10 @@ class SimpleMessageBackend(Backend):
         self.log.error("trajectory aborted (%s): %d of %d points sent; the rest is discarded",
                        why, s.next, s.n)
 
-    def _refused(self, conn, stream, why, code):
+    def _refused(self, conn, stream, why, code, unanswered=0):
         """A controller refusal: abort the trajectory, latch the fault, stop the robot."""
         self._abort_stream(why, code, only=stream)
-        self._send_stop(conn)
+        self._send_stop(conn, unanswered)
 
     # plumbing ---------------------------------------------------------------------------
     def _wake(self):
@@ -441,8 +442,8 @@ class SimpleMessageBackend(Backend):
             with self._lock:
                 self._freeze(self.clock())
                 self._stream = None
-            cmd[2]["ok"] = self._send_stop(conn)
-            cmd[1].set()
+            cmd[3]["ok"] = self._send_stop(conn, cmd[1])
+            cmd[2].set()
         elif cmd[0] == "run":
             with self._lock:
                 self._stream = cmd[1]
@@ -467,7 +468,7 @@ class SimpleMessageBackend(Backend):
             late = s is not None and s.outstanding is not None and \
                 self.clock() > s.reply_deadline(s.outstanding, self.reply_timeout)
         if late:
-            self._refused(conn, s, f"no reply from the controller to point {s.outstanding}", ERROR_NO_REPLY)
+            self._refused(conn, s, f"no reply from the controller to point {s.outstanding}", ERROR_NO_REPLY, 1)
 
     def _reply_sequence(self, codec, frame):
         """The sequence a JOINT_TRAJ_PT reply carries, None when it carries none (header-only
@@ -510,13 +511,25 @@ class SimpleMessageBackend(Backend):
                     return frame
         return None
 
-    def _send_stop(self, conn):
-        """STOP_TRAJECTORY as a request; True once the controller confirmed it (any reply
-        but a late one to a streamed point; a header-only reply counts)."""
+    def _send_stop(self, conn, unanswered=0):
+        """STOP_TRAJECTORY as a request; True once the controller confirmed it. Replies come
+        in request order: with `unanswered` point requests still open, that many replies
+        without a sequence (header-only) are theirs; a reply naming another sequence is a
+        late one to a streamed point; any other reply is the STOP's."""
         codec = conn.codec
         conn.send(codec.pack(sm.JointTrajPt(sm.STOP_TRAJECTORY), sm.SERVICE_REQUEST))
-        frame = self._await_reply(conn, lambda f: self._reply_sequence(codec, f) in (None, sm.STOP_TRAJECTORY),
-                                  self.reply_timeout)
+        owed = [unanswered]
+
+        def is_stop_reply(frame):
+            seq = self._reply_sequence(codec, frame)
+            if seq == sm.STOP_TRAJECTORY:
+                return True
+            if seq is not None or owed[0] > 0:
+                owed[0] = max(0, owed[0] - 1)
+                return False
+            return True
+
+        frame = self._await_reply(conn, is_stop_reply, self.reply_timeout)
         if frame is None:
             self.log.error("%s: no reply to STOP_TRAJECTORY within %.1f s", conn.name, self.reply_timeout)
             return False

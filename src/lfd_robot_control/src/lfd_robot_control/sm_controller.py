@@ -11,6 +11,10 @@ Behaviour (what a real controller does, simplified):
   point is held back until it fits, which is the flow control of streaming;
 - STOP_TRAJECTORY (-4) halts at once and clears the queue (a held point is answered
   FAILURE first); the motion client going away stops the robot too;
+- downloads: TOPIC points from START_TRAJECTORY_DOWNLOAD (-1) to END_TRAJECTORY (-3) are
+  buffered and run once the END arrives (TOPIC points outside such a download run at once);
+- --header-only: replies carry no payload (as the ABB RAPID server's), which clients must
+  take as the reply all the same;
 - PING requests are answered on both ports, other requests of unknown types get FAILURE;
   malformed frames are logged and dropped, a corrupt length resets that connection.
 - every JOINT_TRAJ_PT received is recorded (`received`, and as JSON lines in --record).
@@ -110,7 +114,8 @@ class MotionQueue:
 class SimController:
     def __init__(self, n_joints=6, host="127.0.0.1", motion_port=11000,
                  state_port=11002, byte_order="little", float_width=4, rate=100.0, feedback=False,
-                 buffer_size=16, initial=None, max_speed=1.0, record=None, logger=None):
+                 buffer_size=16, initial=None, max_speed=1.0, record=None, logger=None,
+                 header_only=False):
         if not 1 <= n_joints <= sm.MAX_JOINTS:
             raise ValueError(f"n_joints must be 1..{sm.MAX_JOINTS}")
         self.n = n_joints
@@ -135,6 +140,10 @@ class SimController:
         self._motion_lock = threading.Lock()
         self._conn_count = 0
         self.status_override = {}               # tests: e.g. {"e_stopped": 1}
+        self.header_only = bool(header_only)
+        self.refuse = set()                     # tests: streamed sequences answered FAILURE
+        self.hold_replies = False               # tests: streamed points never answered
+        self.download = None                    # points of a download in progress
 
     # life cycle ---------------------------------------------------------------------------
     def start(self):
@@ -218,6 +227,22 @@ class SimController:
             if self._record_file:
                 self._record_file.write(json.dumps(rec) + "\n")
 
+    def _ok(self, frame, code=sm.SUCCESS):
+        return self.codec.reply(frame, code, b"" if self.header_only else None)
+
+    def _topic_point(self, pt):
+        """A TOPIC point: part of a download (run at its END), or run at once."""
+        if pt.sequence == sm.START_TRAJECTORY_DOWNLOAD:
+            self.download = [pt]
+        elif self.download is not None:
+            self.download.append(pt)
+            if pt.sequence == sm.END_TRAJECTORY:
+                points, self.download = self.download, None
+                for q in points:
+                    self.motion.push(q, self.n)
+        else:
+            self.motion.push(pt, self.n)
+
     def _motion_loop(self, conn, conn_id):
         held = collections.deque()              # streamed points waiting for buffer room
         try:
@@ -225,7 +250,7 @@ class SimController:
                 while held and self.motion.count() < self.buffer_size:
                     frame, pt = held.popleft()
                     self.motion.push(pt, self.n)
-                    conn.send(self.codec.reply(frame, sm.SUCCESS))
+                    conn.send(self._ok(frame))
                 for frame in conn.poll(0.002 if held else 0.05):
                     self._motion_frame(conn, conn_id, frame, held)
         except ConnectionClosed as exc:
@@ -263,22 +288,28 @@ class SimController:
         self._record(pt, frame.comm_type, conn_id)
         if pt.sequence == sm.STOP_TRAJECTORY:
             while held:
-                conn.send(self.codec.reply(held.popleft()[0], sm.FAILURE))
+                conn.send(self._ok(held.popleft()[0], sm.FAILURE))
+            self.download = None
             self.motion.stop()
             if request:
-                conn.send(self.codec.reply(frame, sm.SUCCESS))
+                conn.send(self._ok(frame))
             return
         values = list(pt.joints[:self.n]) + [pt.velocity, pt.duration]
         if not all(math.isfinite(v) for v in values):
             self.log.warning("%s: point %d has non-finite values; refused", conn.name, pt.sequence)
             if request:
-                conn.send(self.codec.reply(frame, sm.FAILURE))
+                conn.send(self._ok(frame, sm.FAILURE))
             return
         if not request:
-            self.motion.push(pt, self.n)          # download: no flow control
+            self._topic_point(pt)                 # download: no flow control
+        elif pt.sequence in self.refuse:
+            self.log.warning("%s: point %d refused (fault injection)", conn.name, pt.sequence)
+            conn.send(self._ok(frame, sm.FAILURE))
+        elif self.hold_replies:
+            pass
         elif not held and self.motion.count() < self.buffer_size:
             self.motion.push(pt, self.n)
-            conn.send(self.codec.reply(frame, sm.SUCCESS))
+            conn.send(self._ok(frame))
         else:
             held.append((frame, pt))
 
@@ -337,6 +368,7 @@ def parse_args(argv=None):
     ap.add_argument("--max-speed", type=float, default=1.0,
                     help="rad/s at velocity 1.0 (used for points without a duration)")
     ap.add_argument("--record", default=None, help="append every JOINT_TRAJ_PT received as JSON lines")
+    ap.add_argument("--header-only", action="store_true", help="replies without payload (as ABB's RAPID server)")
     return ap.parse_args(argv)
 
 
@@ -346,7 +378,7 @@ def main(argv=None):
     initial = [float(v) for v in args.initial.split(",")] if args.initial.strip() else None
     ctl = SimController(args.joints, args.host, args.motion_port, args.state_port, args.byte_order,
                         args.float_width, args.rate, args.feedback, args.buffer, initial,
-                        args.max_speed, args.record)
+                        args.max_speed, args.record, header_only=args.header_only)
     try:
         ctl.start()
     except OSError as exc:
