@@ -181,3 +181,313 @@ def test_protocol_table_and_settings_are_checked(joints):
         assert b.ports == {"motion": 11000, "state": 11002} and b.max_points == 100
     finally:
         b.close()
+
+
+# --- ABB RAPID server ------------------------------------------------------------------------
+
+def abb(closing, **kw):
+    from lfd_robot_control.abb_controller import AbbController
+    kw.setdefault("state_period", 0.02)
+    return closing(AbbController(6, motion_port=kw.pop("motion_port", 0), state_port=kw.pop("state_port", 0),
+                                 **kw).start())
+
+
+def test_abb_downloads_with_velocity_zero_and_runs_at_the_end(closing, joints):
+    ctl = abb(closing)
+    b, server = connect(closing, AbbBackend, joints, ctl)
+    s0 = b.state()
+    assert (s0.status.in_error, s0.status.motion_possible, s0.status.mode) == (0, 1, 2)
+    t, pos = ramp(s0.positions, 0.3, 0.8, 17)
+    vel = np.gradient(pos, t, axis=0)
+    t_call = time.monotonic()
+    res = run(server, joints, t, pos, vel)
+    assert res.ok, res.message
+    assert wait_for(lambda: len(ctl.activations) == 1, 1.0)
+    recs = ctl.received
+    assert [r["sequence"] for r in recs] == [-1] + list(range(1, 16)) + [-3]
+    assert all(r["comm_type"] == sm.TOPIC and r["velocity"] == 0.0 for r in recs)
+    assert recs[0]["t"] - t_call < 0.05
+    assert np.allclose([r["duration"] for r in recs[1:]], np.diff(t), atol=1e-6)
+    assert wait_for(lambda: not b.busy(), 3.0)
+    assert time.monotonic() - t_call > 0.75                           # the RAPID server timed it
+    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)
+    assert ctl.replies == 0                                           # TOPIC messages get no reply
+
+
+def test_abb_stop_is_confirmed_by_the_header_only_reply_and_preemption_restarts(closing, joints):
+    ctl = abb(closing)
+    b, server = connect(closing, AbbBackend, joints, ctl)
+    t, pos = ramp(b.state().positions, 0.4, 2.0, 21)
+    assert run(server, joints, t, pos).ok
+    time.sleep(0.5)
+    t_stop = time.monotonic()
+    assert server.stop().ok
+    assert time.monotonic() - t_stop < 0.05
+    held = ctl.snapshot()[0]
+    time.sleep(0.1)
+    assert np.array_equal(ctl.snapshot()[0], held) and not ctl.snapshot()[2]
+    assert ctl.replies == 1 and ctl.received[-1]["sequence"] == sm.STOP_TRAJECTORY
+    # a new trajectory during motion: STOP first, then the new download from where it stopped
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], held, atol=1e-5), 1.0)
+    t, pos = ramp(b.state().positions, 0.3, 1.0, 11)
+    assert run(server, joints, t, pos).ok
+    time.sleep(0.3)
+    t2, pos2 = ramp(b.state().positions, -0.2, 0.5, 6)
+    res = run(server, joints, t2, pos2)
+    assert res.ok and res.preempted, res.message
+    assert wait_for(lambda: not b.busy(), 3.0)
+    assert np.allclose(b.state().positions[:6], pos2[-1, :6], atol=1e-5)
+    assert [r["sequence"] for r in ctl.received[-7:]] == [sm.STOP_TRAJECTORY, -1, 1, 2, 3, 4, -3]
+
+
+def test_abb_long_trajectories_are_reduced_split_or_refused(closing, joints, caplog):
+    caplog.set_level(logging.INFO, logger="lfd_robot_control")
+    ctl = abb(closing)
+    b, server = connect(closing, AbbBackend, joints, ctl)
+    # a straight 1000-point move becomes 2 via points: one download
+    t, pos = ramp(b.state().positions, 0.2, 1.0, 1000)
+    assert run(server, joints, t, pos).ok
+    assert b.last_reduction[:3] == (1000, 2, 1)
+    assert wait_for(lambda: not b.busy(), 3.0)
+    assert len(ctl.activations) == 1 and len(ctl.activations[0]) == 2 and ctl.dropped_points == 0
+    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)
+    # a wave that needs ~250 via points: three consecutive downloads of at most 100
+    t, pos = wave(b.state().positions, 0.1, 3.0, 1500, periods=10)
+    assert run(server, joints, t, pos).ok
+    given, kept, parts, dev = b.last_reduction
+    assert given == 1500 and 100 < kept < 1500 and parts == len(range(0, kept - 1, 99)) and dev <= 1e-3
+    assert wait_for(lambda: not b.busy(), 8.0)
+    runs = ctl.activations[1:]
+    assert len(runs) == parts and all(len(r) <= 100 for r in runs) and ctl.dropped_points == 0
+    assert sum(len(r) for r in runs) == kept + parts - 1                # each part starts where the last ended
+    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)
+    assert "consecutive downloads" in caplog.text
+    # refused with a clear reason when splitting is not wanted (the RAPID server serves one
+    # client at a time, so this back-end is only built, not connected)
+    from lfd_robot_control.backend import BackendError
+    from lfd_robot_control.trajectory_check import from_arrays
+    b2 = closing(AbbBackend(joints, motion_port=1, state_port=1, long_trajectories="refuse", **FAST))
+    with pytest.raises(BackendError, match="the RAPID server holds 100 per trajectory"):
+        b2._make_stream(from_arrays(joints, t, pos), pos[0])
+
+
+def test_abb_keeps_the_points_where_the_gripper_acts(closing, joints):
+    from lfd_robot_control.trajectory_check import from_arrays
+    ctl = abb(closing)
+    b, _ = connect(closing, AbbBackend, joints, ctl)
+    t, pos = ramp(np.zeros(len(joints.names)), 0.2, 2.0, 400)
+    pos[150:250, :6] = pos[150, :6]                                     # the arm waits ...
+    pos[170:230, 6] = np.linspace(0.0, 0.009, 60)                       # ... while the fingers close
+    pos[230:, 6] = 0.009
+    pos[170:230, 7], pos[230:, 7] = -pos[170:230, 6], -0.009
+    stream = b._make_stream(from_arrays(joints, t, pos), pos[0])
+    assert {170, 229} <= set(stream.keep) and len(stream.keep) < 100
+
+
+def test_abb_j23_coupling_and_motion_errors_reach_robot_status(closing, joints):
+    ctl = abb(closing)
+    b, server = connect(closing, AbbBackend, joints, ctl, j23_coupled=True)
+    t, pos = ramp(b.state().positions, 0.1, 0.4, 5)
+    assert run(server, joints, t, pos).ok
+    assert wait_for(lambda: not b.busy(), 3.0)
+    last = ctl.received[-1]["joints"]
+    assert abs(last[2] - (pos[-1, 2] + pos[-1, 1])) < 1e-6                 # joint 3 + joint 2 on the wire
+    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)    # and back
+    ctl.motion_error(41617)
+    assert wait_for(lambda: b.state().status.in_error == 1, 1.0)
+    assert b.state().status.error_code == 41617
+
+
+def test_abb_controller_killed_mid_trajectory_then_restarted(closing, joints, caplog):
+    from lfd_robot_control.abb_controller import AbbController
+    caplog.set_level(logging.ERROR, logger="lfd_robot_control")
+    ctl = AbbController(6, motion_port=0, state_port=0, state_period=0.02).start()
+    ports = dict(motion_port=ctl.motion_port, state_port=ctl.state_port)
+    b, server = connect(closing, AbbBackend, joints, ctl)
+    t, pos = ramp(b.state().positions, 0.4, 2.0, 41)
+    assert run(server, joints, t, pos).ok
+    time.sleep(0.3)
+    ctl.close()
+    assert wait_for(lambda: b.state().status.error_code == ERROR_NOT_CONNECTED, 2.0)
+    assert b.state().status.in_error == 1 and not run(server, joints, t, pos).ok
+    ctl2 = abb(closing, **ports)
+    assert wait_for(lambda: b.ready()[0], 3.0)
+    assert b.state().status.error_code == ERROR_CONNECTION_LOST          # the cut trajectory is reported
+    time.sleep(0.2)
+    assert ctl2.received == []                                           # nothing stale
+    t, pos = ramp(b.state().positions, 0.1, 0.3, 4)
+    assert run(server, joints, t, pos).ok
+    assert wait_for(lambda: not b.busy(), 3.0) and b.state().status.in_error == 0
+    assert [r["sequence"] for r in ctl2.received] == [-1, 1, 2, -3]
+
+
+# --- MotoROS -----------------------------------------------------------------------------------
+
+def motoros(closing, **kw):
+    from lfd_robot_control.motoros_controller import MotorosController
+    kw.setdefault("state_period", 0.01)
+    kw.setdefault("servo_on_delay", 0.02)
+    return closing(MotorosController(6, motion_port=kw.pop("motion_port", 0), state_port=kw.pop("state_port", 0),
+                                     io_port=kw.pop("io_port", 0), **kw).start())
+
+
+def moto_backend(closing, joints, ctl, enable=True, **kw):
+    from lfd_robot_control.motoman_client import MotomanBackend
+    b, server = connect(closing, MotomanBackend, joints, ctl, **kw)
+    if enable:
+        ok, msg = b.enable()
+        assert ok and "START_TRAJ_MODE: SUCCESS" in msg, msg
+    return b, server
+
+
+def points(ctl, msg_type=sm.JOINT_TRAJ_PT_FULL):
+    return [r for r in ctl.received if r["msg_type"] == msg_type]
+
+
+def commands(ctl):
+    from lfd_robot_control import motoman_message as mm
+    return [mm.COMMANDS.get(r["command"], r["command"]) for r in ctl.received if r["msg_type"] == mm.MOTO_MOTION_CTRL]
+
+
+def test_motoros_refuses_until_enabled_then_streams_with_busy_retries(closing, joints):
+    ctl = motoros(closing, queue_size=25)
+    b, server = moto_backend(closing, joints, ctl, enable=False)
+    t, pos = ramp(b.state().positions, 0.3, 2.0, 21)
+    vel = np.gradient(pos, t, axis=0)
+    vel[0] = vel[-1] = 0.0
+    res = run(server, joints, t, pos, vel)
+    assert not res.ok and "not ready for motion" in res.message and "robot_enable" in res.message
+    assert "5006" in res.message                                              # servo off
+    assert b.state().status.in_error == 1 and b.state().status.error_code == 5006
+    assert points(ctl) == []                                                  # nothing sent after the check
+    ok, msg = b.enable()
+    assert ok, msg
+    t_call = time.monotonic()
+    res = run(server, joints, t, pos, vel)
+    assert res.ok, res.message
+    assert b.state().status.in_error == 0
+    assert commands(ctl)[-2:] == ["START_TRAJ_MODE", "CHECK_MOTION_READY"]
+    assert wait_for(lambda: not b.busy(), 5.0)
+    assert time.monotonic() - t_call > 1.9
+    sent = [r for r in points(ctl) if r["reply"] == (0, 0)]
+    assert [r["sequence"] for r in sent] == list(range(21))                   # in order, none twice accepted
+    assert all(r["valid_fields"] == 7 for r in sent)
+    assert np.allclose([r["time"] for r in sent], t, atol=1e-6)
+    assert np.allclose([r["velocities"] for r in sent], vel[:, :6], atol=1e-5)
+    assert b.busy_replies > 0 and any(r["reply"] == (1, 0) for r in points(ctl))   # BUSY, re-sent
+    assert np.allclose(ctl.snapshot()[0], pos[-1, :6], atol=1e-5)
+    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)
+    assert ctl.underruns == 0
+
+
+def test_motoros_derives_velocities_and_names_a_refused_start_point(closing, joints):
+    ctl = motoros(closing)
+    b, server = moto_backend(closing, joints, ctl)
+    t, pos = ramp(b.state().positions, 0.2, 1.0, 11)
+    assert run(server, joints, t, pos).ok                                     # no velocities given
+    assert wait_for(lambda: not b.busy(), 3.0)
+    v = [r["velocities"][0] for r in points(ctl) if r["reply"] == (0, 0)]
+    assert v[0] == 0.0 and v[-1] == 0.0 and np.allclose(v[1:-1], 0.2, atol=1e-5)
+    t, pos = ramp(b.state().positions, 0.1, 0.5, 6)
+    pos[:, 0] += 0.005                                   # within the server's start tolerance, not MotoROS's
+    res = run(server, joints, t, pos)
+    assert not res.ok and "refused the start point" in res.message and "3011" in res.message
+    st = b.state().status
+    assert (st.in_error, st.error_code) == (1, 3011) and "3011" in b.fault()[1]
+
+
+def test_motoros_busy_forever_aborts_and_stops(closing, joints, caplog):
+    caplog.set_level(logging.ERROR, logger="lfd_robot_control")
+    from lfd_robot_control.sm_client import ERROR_BUSY_TIMEOUT
+    ctl = motoros(closing, queue_size=25)
+    b, server = moto_backend(closing, joints, ctl, busy_margin=0.3)
+    t, pos = ramp(b.state().positions, 0.3, 2.0, 21)
+    ctl.freeze(True)
+    assert run(server, joints, t, pos).ok
+    assert wait_for(lambda: b.state().status.error_code == ERROR_BUSY_TIMEOUT, 3.0)
+    accepted = [r["sequence"] for r in points(ctl) if r["reply"] == (0, 0)]
+    assert accepted == list(range(len(accepted))) and len(accepted) < 21    # the rest was not sent
+    assert commands(ctl)[-1] == "STOP_MOTION"
+    assert "stayed BUSY" in b.fault()[1] and "trajectory aborted" in caplog.text
+    ctl.freeze(False)
+    t, pos = ramp(b.state().positions, 0.1, 0.3, 4)
+    assert run(server, joints, t, pos).ok and b.state().status.in_error == 0
+
+
+def test_motoros_alarm_mid_trajectory_and_recovery(closing, joints):
+    ctl = motoros(closing)
+    b, server = moto_backend(closing, joints, ctl)
+    t, pos = ramp(b.state().positions, 0.4, 2.0, 41)
+    assert run(server, joints, t, pos).ok
+    time.sleep(0.5)
+    ctl.raise_alarm(4321)
+    assert wait_for(lambda: b.state().status.error_code == 4321, 1.0)
+    assert b.state().status.in_error == 1 and not b.busy()
+    assert wait_for(lambda: not ctl.snapshot()[2], 0.5)                       # queues cleared: standing
+    here = b.state().positions
+    t, pos = ramp(here, 0.1, 0.3, 4)
+    res = run(server, joints, t, pos)
+    assert not res.ok and "5001" in res.message                               # NOT_READY ALARM
+    ok, msg = b.enable()                                                      # START_TRAJ_MODE resets it
+    assert ok, msg
+    time.sleep(0.1)                                          # the alarm is gone; the refusal stays latched
+    assert (b.state().status.in_error, b.state().status.error_code) == (1, 5001)
+    res = run(server, joints, t, pos)
+    assert res.ok, res.message
+    assert wait_for(lambda: not b.busy(), 3.0) and b.state().status.in_error == 0
+
+
+def test_motoros_stop_motion_confirmed_at_once_trajectory_mode_stays(closing, joints):
+    ctl = motoros(closing)
+    b, server = moto_backend(closing, joints, ctl)
+    t, pos = ramp(b.state().positions, 0.4, 2.0, 41)
+    assert run(server, joints, t, pos).ok
+    time.sleep(0.5)
+    t_stop = time.monotonic()
+    assert server.stop().ok
+    assert time.monotonic() - t_stop < 0.05
+    held = ctl.snapshot()[0]
+    assert not ctl.snapshot()[2]
+    time.sleep(0.1)
+    assert np.array_equal(ctl.snapshot()[0], held) and commands(ctl)[-1] == "STOP_MOTION"
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], held, atol=1e-6), 1.0)
+    t, pos = ramp(b.state().positions, -0.1, 0.3, 4)
+    assert run(server, joints, t, pos).ok                                     # no robot_enable needed
+    assert wait_for(lambda: not b.busy(), 3.0)
+
+
+def test_motoros_controller_killed_mid_trajectory_then_restarted(closing, joints):
+    from lfd_robot_control.motoros_controller import MotorosController
+    ctl = MotorosController(6, motion_port=0, state_port=0, io_port=0, state_period=0.01,
+                            servo_on_delay=0.02).start()
+    ports = dict(motion_port=ctl.motion_port, state_port=ctl.state_port)
+    b, server = moto_backend(closing, joints, ctl)
+    t, pos = ramp(b.state().positions, 0.4, 2.0, 41)
+    assert run(server, joints, t, pos).ok
+    time.sleep(0.4)
+    ctl.close()
+    assert wait_for(lambda: b.state().status.error_code == ERROR_NOT_CONNECTED, 2.0)
+    ctl2 = motoros(closing, **ports)
+    assert wait_for(lambda: b.ready()[0], 3.0)
+    assert b.state().status.error_code == ERROR_CONNECTION_LOST
+    time.sleep(0.2)
+    assert points(ctl2) == []                                                 # nothing stale
+    t, pos = ramp(b.state().positions, 0.1, 0.3, 4)
+    res = run(server, joints, t, pos)
+    assert not res.ok and "robot_enable" in res.message                       # a new controller: enable again
+    assert b.enable()[0]
+    assert run(server, joints, t, pos).ok
+    assert wait_for(lambda: not b.busy(), 3.0) and b.state().status.in_error == 0
+    assert [r["sequence"] for r in points(ctl2) if r["reply"] == (0, 0)] == [0, 1, 2, 3]
+
+
+def test_motoros_second_group_big_endian(closing, joints):
+    ctl = motoros(closing, n_groups=2, byte_order="big")
+    b, server = moto_backend(closing, joints, ctl, robot_id=1, byte_order="big")
+    assert wait_for(lambda: set(b.group_feedback) == {0, 1}, 1.0)
+    t, pos = ramp(b.state().positions, 0.2, 0.5, 6)
+    assert run(server, joints, t, pos).ok
+    assert wait_for(lambda: not b.busy(), 3.0)
+    assert np.allclose(ctl.snapshot(group=1)[0], pos[-1, :6], atol=1e-5)
+    assert np.allclose(ctl.snapshot(group=0)[0], 0.0)
+    assert all(r["robot_id"] == 1 for r in points(ctl))

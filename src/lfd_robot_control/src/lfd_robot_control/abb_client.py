@@ -7,8 +7,8 @@ What abb_driver sends and the RAPID modules accept:
   the point's `duration`; the velocity field is ignored, so it is sent as 0;
 - the RAPID buffer holds MAX_TRAJ_LENGTH = 100 points and silently drops the rest. Longer
   trajectories are first reduced to via points within `path_tolerance` (rad) of every
-  dropped point (joint-linear moves between via points are what MoveAbsJ does); if that is
-  still too long they are split into consecutive downloads (the robot stops at each
+  dropped point (joint-linear moves between via points are what MoveAbsJ does), keeping
+  every point where the gripper starts or stops moving; if that is still too long they are split into consecutive downloads (the robot stops at each
   boundary), or refused with `long_trajectories="refuse"`;
 - STOP is the -4 request; the RAPID server answers every request with a header-only
   SUCCESS (12-byte frame), which counts as the reply;
@@ -71,7 +71,9 @@ class AbbBackend(DownloadBackend):
         pos = trajectory.positions[:, ctrl]
         keep = list(range(len(trajectory)))
         if len(keep) > self.max_points:
-            keep = waypoints.reduce(trajectory.times, pos, self.path_tolerance)
+            # the arm must be exactly at the points where the other joints (the gripper) act
+            required = waypoints.motion_boundaries(trajectory.positions[:, self.aux_index])
+            keep = waypoints.reduce(trajectory.times, pos, self.path_tolerance, required)
         dev = waypoints.max_deviation(trajectory.times, pos, keep)
         parts = len(waypoints.chunks(len(keep), self.max_points))
         self.last_reduction = (len(trajectory), len(keep), parts, dev)

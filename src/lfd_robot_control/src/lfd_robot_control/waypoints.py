@@ -16,16 +16,18 @@ def deviation(times, positions, a, b):
     return np.max(np.abs(positions[a + 1:b] - line), axis=1)
 
 
-def reduce(times, positions, tolerance):
-    """Sorted indices of the points to keep (always 0 and n-1), each dropped point within
-    `tolerance` (rad or m, per joint) of the time-linear path through the kept ones."""
+def reduce(times, positions, tolerance, required=()):
+    """Sorted indices of the points to keep (always 0, n-1 and `required`), each dropped
+    point within `tolerance` (rad or m, per joint) of the time-linear path through the kept
+    ones."""
     times = np.asarray(times, dtype=float)
     positions = np.asarray(positions, dtype=float).reshape(len(times), -1)
     n = len(times)
     if n <= 2:
         return list(range(n))
-    keep = {0, n - 1}
-    stack = [(0, n - 1)]
+    keep = sorted({0, n - 1} | {int(i) for i in required if 0 <= int(i) < n})
+    stack = list(zip(keep[:-1], keep[1:]))
+    keep = set(keep)
     while stack:
         a, b = stack.pop()
         dev = deviation(times, positions, a, b)
@@ -38,6 +40,17 @@ def reduce(times, positions, tolerance):
             stack.append((a, m))
             stack.append((m, b))
     return sorted(keep)
+
+
+def motion_boundaries(positions):
+    """Indices where a set of joints (columns) starts or stops moving: the via points at
+    which, e.g., a gripper acts must be kept so the arm is exactly there."""
+    positions = np.asarray(positions, dtype=float)
+    if positions.ndim != 2 or positions.shape[1] == 0 or len(positions) < 2:
+        return []
+    moving = np.any(np.diff(positions, axis=0) != 0, axis=1)
+    change = np.flatnonzero(moving[1:] != moving[:-1]) + 1
+    return [int(i) for i in change]
 
 
 def max_deviation(times, positions, keep):
