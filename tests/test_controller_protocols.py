@@ -491,3 +491,23 @@ def test_motoros_second_group_big_endian(closing, joints):
     assert np.allclose(ctl.snapshot(group=1)[0], pos[-1, :6], atol=1e-5)
     assert np.allclose(ctl.snapshot(group=0)[0], 0.0)
     assert all(r["robot_id"] == 1 for r in points(ctl))
+
+
+def test_via_points_keep_the_tolerance_and_downloads_split_where_the_robot_stands():
+    from lfd_robot_control import waypoints
+    t = np.linspace(0.0, 4.0, 801)
+    q = np.zeros((801, 2))
+    q[:400, 0] = 0.5 * (1 - np.cos(np.pi * t[:400] / t[399]))            # move, stand at 400..420, move on
+    q[400:421, 0] = 1.0
+    q[421:, 0] = 1.0 + 0.3 * np.sin(np.pi * (t[421:] - t[421]) / (t[-1] - t[421]))
+    q[:, 1] = 0.2 * q[:, 0]
+    keep = waypoints.reduce(t, q, 1e-3, required=[400, 420])
+    assert keep[0] == 0 and keep[-1] == 800 and {400, 420} <= set(keep)
+    assert waypoints.max_deviation(t, q, keep) <= 1e-3 < waypoints.max_deviation(t, q, [0, 400, 420, 800])
+    assert len(keep) < 100
+    assert waypoints.chunks(10, 4) == [(0, 3), (3, 6), (6, 9)]
+    assert waypoints.chunks(10, 4, preferred=[2, 5]) == [(0, 2), (2, 5), (5, 8), (8, 9)]
+    assert waypoints.standstill(np.array([[0.0], [1.0], [1.0], [2.0]])) == [1, 2]
+    assert waypoints.motion_boundaries(np.array([[0.0], [0.0], [0.5], [1.0], [1.0]])) == [1, 3]
+    with pytest.raises(ValueError):
+        waypoints.chunks(5, 1)

@@ -75,7 +75,8 @@ class AbbBackend(DownloadBackend):
             required = waypoints.motion_boundaries(trajectory.positions[:, self.aux_index])
             keep = waypoints.reduce(trajectory.times, pos, self.path_tolerance, required)
         dev = waypoints.max_deviation(trajectory.times, pos, keep)
-        parts = len(waypoints.chunks(len(keep), self.max_points))
+        stream = DownloadStream(self, trajectory, current, keep, self.max_points)
+        parts = len(stream.parts)
         self.last_reduction = (len(trajectory), len(keep), parts, dev)
         if parts > 1 and self.long_trajectories == "refuse":
             raise BackendError(
@@ -89,7 +90,7 @@ class AbbBackend(DownloadBackend):
         if parts > 1:
             self.log.warning("%d via points exceed the RAPID buffer of %d: sending %d consecutive "
                              "downloads; the robot stops at each boundary", len(keep), self.max_points, parts)
-        return DownloadStream(self, trajectory, current, keep, self.max_points)
+        return stream
 
     def info(self):
         return (self.title, f"{self.host}:{self.ports['motion']} (motion), {self.ports['state']} (state); "

@@ -8,7 +8,8 @@ request (-4), as with streaming.
 A trajectory longer than the controller's buffer (`max_points`) is sent in consecutive
 downloads: each starts at the previous one's last point and goes out once the controller
 reports the robot standing there (STATUS in_motion FALSE after that part's time). The
-robot stops at each boundary: a controller cannot splice downloads.
+robot stops at each boundary (a controller cannot splice downloads), so the boundaries are
+put where the trajectory stands still anyway when there is such a point in reach.
 """
 import numpy as np
 
@@ -24,9 +25,16 @@ class DownloadStream(_Stream):
     def __init__(self, backend, trajectory, current, keep=None, max_points=None):
         super().__init__(backend, trajectory, current)
         self.keep = list(range(len(trajectory))) if keep is None else list(keep)
-        self.parts = waypoints.chunks(len(self.keep), max_points) if max_points else [(0, len(self.keep) - 1)]
+        self.parts = [(0, len(self.keep) - 1)]
+        if max_points and len(self.keep) > max_points:
+            # split where the robot stands anyway (grasps, releases), so the stops cost nothing
+            ctrl = self.ctrl
+            vel = None if trajectory.velocities is None else trajectory.velocities[self.keep][:, ctrl]
+            still = waypoints.standstill(trajectory.positions[self.keep][:, ctrl], vel)
+            self.parts = waypoints.chunks(len(self.keep), max_points, still)
         self.part = 0                       # index of the next part to send
         self.part_end = None                # clock time the part sent last is due to end
+        self.part_end_time = float(trajectory.times[-1])   # its trajectory time at its end
         self.velocity_override = backend.download_velocity
 
     def part_points(self, k, current_ctrl):
@@ -55,6 +63,11 @@ class DownloadStream(_Stream):
         gaps = np.abs(self.traj.positions[i, self.ctrl] - current_ctrl) / self.vmax[self.ctrl]
         gaps = gaps[np.isfinite(gaps)]
         return float(gaps.max()) if len(gaps) else 0.0
+
+    def time(self, now):
+        """Trajectory time; it waits at a part's end until the next part goes out (the
+        joints the controller does not drive must not run ahead of the arm)."""
+        return min(super().time(now), self.part_end_time)
 
     @property
     def all_sent(self):
@@ -87,6 +100,8 @@ class DownloadBackend(SimpleMessageBackend):
             pts, duration, t_start = s.part_points(s.part, current)
             k, s.part = s.part, s.part + 1
             s.next = s.keep[s.parts[k][1]] + 1
+            s.part_end_time = float(s.traj.times[s.keep[s.parts[k][1]]]) if s.part < len(s.parts) \
+                else float(s.sampler.end_time)
             s.t0 = now - t_start
             s.part_end = now + duration
         conn.send(b"".join(conn.codec.pack(p, sm.TOPIC) for p in pts))

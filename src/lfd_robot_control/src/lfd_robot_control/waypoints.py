@@ -65,14 +65,34 @@ def max_deviation(times, positions, keep):
     return worst
 
 
-def chunks(n, size):
+def standstill(positions, velocities=None, eps=1e-9):
+    """Indices of points at which the joints stand still: zero velocity where velocities are
+    given, else the same position as a neighbour (the arm waiting)."""
+    positions = np.asarray(positions, dtype=float)
+    if velocities is not None:
+        return [int(i) for i in np.flatnonzero(np.all(np.abs(np.asarray(velocities)) <= eps, axis=1))]
+    same = np.all(np.abs(np.diff(positions, axis=0)) <= eps, axis=1)
+    still = np.zeros(len(positions), dtype=bool)
+    still[1:] |= same
+    still[:-1] |= same
+    return [int(i) for i in np.flatnonzero(still)]
+
+
+def chunks(n, size, preferred=()):
     """Index ranges (first, last), inclusive, of at most `size` points each, covering 0..n-1;
-    each range starts at the previous one's last point (the robot is there when it starts)."""
+    each range starts at the previous one's last point (the robot is there when it starts).
+    A range ends at the latest `preferred` index it can reach (e.g. where the robot stands
+    anyway), else as far as it can."""
     if size < 2:
         raise ValueError("a chunk needs room for at least 2 points")
+    pref = np.array(sorted(set(int(i) for i in preferred)), dtype=int)
     out, first = [], 0
     while True:
         last = min(first + size - 1, n - 1)
+        if last < n - 1 and len(pref):
+            inside = pref[(pref > first) & (pref <= last)]
+            if len(inside):
+                last = int(inside[-1])
         out.append((first, last))
         if last >= n - 1:
             return out
