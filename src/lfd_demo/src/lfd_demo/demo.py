@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from . import report
 from .processes import Node, RosMaster, free_port, stop_all
@@ -62,8 +63,9 @@ def read_events(path=EVENTS):
 class Cell:
     """One robot cell's ROS nodes and the demo's view of it."""
 
-    def __init__(self, name, index, master, log_dir):
+    def __init__(self, name, index, master, log_dir, controller="simulated"):
         self.name, self.ns = name, f"/{name}"
+        self.controller = controller
         self.port = free_port()
         self.master, self.log_dir = master, log_dir
         self.xacro, self.srdf, self.grasp = cell_paths(name)
@@ -77,24 +79,74 @@ class Cell:
         self.model = RobotModel.from_xml(self.urdf)
         rospy.set_param(f"{self.ns}/robot_description", self.urdf)
         rospy.set_param(f"{self.ns}/robot_description_semantic", self.srdf.read_text())
+        config = self.xacro.parents[1] / "config"
+        for yaml_file in ("joint_names.yaml", "controller.yaml"):
+            for key, value in yaml.safe_load((config / yaml_file).read_text()).items():
+                rospy.set_param(f"{self.ns}/{key}", value)
+        self.protocol = rospy.get_param(f"{self.ns}/controller_protocol")
         ns = f"__ns:={self.ns}"
         tf = ["/tf:=" + self.ns + "/tf", "/tf_static:=" + self.ns + "/tf_static"]
+        control = [ns, "_backend:=simulated"]
+        if self.controller == "simple_message":
+            self.start_controller(ns)
+            control = [ns, "_backend:=simple_message", f"_motion_port:={self.ports[0]}",
+                       f"_state_port:={self.ports[1]}"]
         specs = [("lfd_scene_sync", "scene_server_node", [ns]),
                  ("lfd_task_planner", "kinematics_node", [ns]),
                  ("lfd_task_planner", "task_planner_node", [ns, f"_grasp_data:={self.grasp}"]),
-                 ("lfd_robot_control", "control_server_node", [ns, "_backend:=simulated"]),
+                 ("lfd_robot_control", "control_server_node", control),
                  ("robot_state_publisher", "robot_state_publisher", [ns] + tf),
                  ("lfd_bridge", "tcp_bridge_node", [ns, f"_tcp_port:={self.port}",
                                                    f"_task_library:={self.log_dir / ('tasks_' + self.name)}"])]
         for pkg, exe, args in specs:
             node = Node(self.master, pkg, exe, args, name=f"{exe}_{self.name}").start()
             self.nodes.append(node)
-        for node, service in zip(self.nodes, ["get_planning_scene", "compute_ik", "compute_motion_plan_from_task",
+        servers = [n for n in self.nodes if n.executable != "sim_controller_node"]
+        for node, service in zip(servers, ["get_planning_scene", "compute_ik", "compute_motion_plan_from_task",
                                               "joint_path_command", None, "start_recording"]):
             if service:
                 node.wait_for_service(f"{self.ns}/{service}", timeout=180)
-        progress(f"{self.ns}: scene server, kinematics, task planner, control server (simulated), "
+        if self.controller == "simple_message":
+            self.enable()
+        progress(f"{self.ns}: scene server, kinematics, task planner, control server ({self.describe()}), "
                  f"bridge on 127.0.0.1:{self.port}")
+
+    def describe(self):
+        if self.controller == "simulated":
+            return "simulated"
+        return (f"{self.protocol} to the simulated {self.protocol} controller on "
+                f"127.0.0.1:{self.ports[0]}/{self.ports[1]}")
+
+    def start_controller(self, ns):
+        """The cell's controller, simulated, speaking the cell's protocol on free ports."""
+        self.ports = (free_port(), free_port(), free_port())
+        args = [ns, f"_motion_port:={self.ports[0]}", f"_state_port:={self.ports[1]}"]
+        if self.protocol == "motoros":
+            args.append(f"_io_port:={self.ports[2]}")
+        node = Node(self.master, "lfd_robot_control", "sim_controller_node", args,
+                    name=f"sim_controller_{self.name}").start()
+        self.nodes.append(node)
+        node.wait_for_service(f"{self.ns}/sim_controller_node/ready", timeout=60)
+
+    def enable(self):
+        """robot_enable (MotoROS: START_TRAJ_MODE; the others need none), once the control
+        server is connected."""
+        import rospy
+        from sensor_msgs.msg import JointState
+        from std_srvs.srv import Trigger
+        try:                            # joint_states flow once the controller's position is known
+            rospy.wait_for_message(f"{self.ns}/joint_states", JointState, timeout=30.0)
+        except rospy.ROSException:
+            raise Failure(f"{self.ns}: no joint_states from the control server: is the controller reachable?")
+        enable = rospy.ServiceProxy(f"{self.ns}/robot_enable", Trigger)
+        deadline = time.monotonic() + 30.0
+        while True:
+            res = enable()
+            if res.success:
+                return
+            if time.monotonic() > deadline:
+                raise Failure(f"{self.ns}: robot_enable failed: {res.message}")
+            time.sleep(0.2)
 
     def stop(self):
         stop_all(self.nodes)
@@ -219,7 +271,7 @@ def placements_from_execution(model, tcp, trajectory, segments, ex_times, ex_pos
     return poses
 
 
-def run(cells, keep=False, report_dir=None):
+def run(cells, keep=False, report_dir=None, controller="simulated"):
     from lfd_task_planner import mtdf
     from lfd_task_planner.transforms import pose_to_matrix, rotation_angle_between
     from .usecase import planner as core_planner
@@ -245,7 +297,7 @@ def run(cells, keep=False, report_dir=None):
         progress(f"rosmaster on {master.uri}")
         rospy.init_node("lfd_demo", anonymous=True, disable_signals=True)
         for i, name in enumerate(cells):
-            cell = Cell(name, i, master, master.log_dir)
+            cell = Cell(name, i, master, master.log_dir, controller)
             started.append(cell)
             cell.start()
         events = read_events()
@@ -258,7 +310,9 @@ def run(cells, keep=False, report_dir=None):
             cell.result.update(mtdf=text, plan=res, wall=wall)
             progress(f"{cell.ns}: planned {len(res.trajectory.points)} points "
                      f"({res.trajectory.points[-1].time_from_start.to_sec():.1f} s) in {res.planning_seconds:.2f} s")
-        progress("executing both plans on the simulated controllers (joint_path_command)")
+        progress("executing the plans through joint_path_command on "
+                 + ("the simulated controllers" if controller == "simulated" else
+                    ", ".join(f"{c.ns}: {c.protocol}" for c in started)))
         errors = []
 
         def run_cell(cell):
@@ -375,12 +429,15 @@ def main(argv=None):
     parser.add_argument("--robots", default=",".join(CELLS), help="comma-separated cells (default: both)")
     parser.add_argument("--keep", action="store_true", help="keep everything running for inspection")
     parser.add_argument("--report", default=None, help="report folder (default reports/demo)")
+    parser.add_argument("--controller", choices=("simulated", "simple_message"), default="simulated",
+                        help="simulated: in-process robots; simple_message: each cell's vendor protocol "
+                             "(robots/*/config/controller.yaml) to a simulated controller of that protocol")
     args = parser.parse_args(argv)
     cells = [c for c in args.robots.split(",") if c]
     unknown = [c for c in cells if c not in CELLS]
     if unknown:
         parser.error(f"unknown robot(s) {unknown}; known: {list(CELLS)}")
-    return run(cells, args.keep, args.report)
+    return run(cells, args.keep, args.report, args.controller)
 
 
 if __name__ == "__main__":

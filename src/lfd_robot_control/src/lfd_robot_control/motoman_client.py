@@ -221,6 +221,12 @@ class MotomanBackend(SimpleMessageBackend):
         else:
             self._refused(conn, s, f"the controller refused point {i}: {reply.text}", reply.subcode or reply.result)
 
+    def _poll_timeout(self):
+        """No waiting between points: each request already waited for its reply."""
+        with self._lock:
+            s = self._stream
+            return 0.0 if s is not None and isinstance(s, MotomanStream) and s.next < s.n else 0.05
+
     def _motion_frame(self, conn, frame):
         if frame.comm_type == sm.SERVICE_REQUEST:
             self._answer_request(conn, frame)

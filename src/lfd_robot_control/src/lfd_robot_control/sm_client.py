@@ -433,7 +433,7 @@ class SimpleMessageBackend(Backend):
             for cmd in self._take_commands():
                 self._command(conn, cmd)
             self._send_stream(conn)
-            for frame in conn.poll(0.05, wake=self._wake_r):
+            for frame in conn.poll(self._poll_timeout(), wake=self._wake_r):
                 self._motion_frame(conn, frame)
             self._check_reply_deadline(conn)
 
@@ -447,6 +447,10 @@ class SimpleMessageBackend(Backend):
         elif cmd[0] == "run":
             with self._lock:
                 self._stream = cmd[1]
+
+    def _poll_timeout(self):
+        """How long the motion loop waits for frames (or a command) before it goes round."""
+        return 0.05
 
     def _send_stream(self, conn):
         """Streaming: the next point once the previous one was answered."""
