@@ -417,3 +417,63 @@ def test_controller_killed_mid_trajectory_then_restarted(control_server, tmp_pat
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(5)
+
+
+# --- vendor protocols: the real nodes, each cell's protocol from its controller.yaml -----------
+
+def load_controller_config(rospy_client, ns, cell):
+    for key, value in yaml.safe_load((REPO / f"robots/{cell}/config/controller.yaml").read_text()).items():
+        rospy_client.set_param(f"{ns}/{key}", value)
+
+
+@pytest.mark.parametrize("cell,protocol,model", [
+    ("gp8", "motoros", "Yaskawa Motoman controller with MotoROS"),
+    ("irb1600", "abb_rapid", "ABB IRC5 RAPID server (abb_driver)")])
+def test_vendor_protocol_nodes_end_to_end(control_server, rosrun, rospy_client, cell, protocol, model):
+    """sim_controller_node and control_server_node both take the protocol from the cell's
+    controller.yaml; MotoROS refuses motion until robot_enable (called with the rosservice
+    command line), and the refusal shows in robot_status and /diagnostics with its reason."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from lfd_msgs.msg import ServiceReturnCode as Code
+
+    ns = f"/vp_{cell}"
+    load_controller_config(rospy_client, ns, cell)
+    rospy_client.set_param(f"{ns}/controller_joint_names", CONTROLLER_JOINTS)
+    mp, sp, io = free_port(), free_port(), free_port()
+    ctl = rosrun("lfd_robot_control", "sim_controller_node", f"__ns:={ns}", f"_motion_port:={mp}",
+                 f"_state_port:={sp}", f"_io_port:={io}", name=f"sim_{cell}")
+    ctl.wait_for_service(f"{ns}/sim_controller_node/ready")
+    diags = deque(maxlen=50)
+    sub = rospy_client.Subscriber("/diagnostics", DiagnosticArray,
+                                  lambda m: diags.extend(s for s in m.status if s.name.startswith(f"{ns}/")))
+    try:
+        r = control_server(ns, "_backend:=simple_message", f"_motion_port:={mp}", f"_state_port:={sp}", "_rate:=100")
+        r.wait_states()
+        info = r.info()
+        assert info.controller.model == model and str(mp) in info.controller.address
+        t, pos = ramp(r.position(), 0.2, 1.0, 26)
+        if protocol == "motoros":
+            assert r.send(JOINTS, t, pos) == Code.FAILURE                    # servos off, no trajectory mode
+            assert r.wait_log("not ready for motion")
+            assert wait_for(lambda: r.last_status()[2:4] == (1, 5006), 2.0)
+            assert wait_for(lambda: any(d.level == 2 and "robot_enable" in d.message for d in diags), 3.0)
+            out = subprocess.run(["rosservice", "call", f"{ns}/robot_enable"], capture_output=True, text=True,
+                                 timeout=30, env=os.environ)
+            assert "success: True" in out.stdout and "START_TRAJ_MODE" in out.stdout, out.stdout + out.stderr
+        assert r.send(JOINTS, t, pos) == Code.SUCCESS
+        assert wait_for(lambda: r.last_status()[2:4] == (0, 0), 2.0)
+        assert wait_for(lambda: np.allclose(r.position(), pos[-1], atol=1e-5), 5.0)
+        assert wait_for(lambda: r.last_status()[0] == 0, 2.0)
+        assert wait_for(lambda: diags and diags[-1].level == 0, 3.0)
+        assert dict((v.key, v.value) for v in diags[-1].values)["protocol"] == protocol
+        # stop_motion during motion
+        t, pos = ramp(r.position(), -0.3, 2.0, 41)
+        assert r.send(JOINTS, t, pos) == Code.SUCCESS
+        time.sleep(0.5)
+        assert r.stop().code.val == Code.SUCCESS
+        time.sleep(0.3)
+        held = r.position()
+        time.sleep(0.3)
+        assert np.allclose(r.position(), held, atol=1e-9) and not np.allclose(held, pos[-1], atol=1e-3)
+    finally:
+        sub.unregister()

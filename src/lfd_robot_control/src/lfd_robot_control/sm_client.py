@@ -23,7 +23,8 @@ Differences from industrial_robot_client, on purpose:
   trajectory's position at the current trajectory time, held after a stop or the end;
 - start() returns once the controller acknowledged the first point (a refusal of it is the
   service's FAILURE), and a later refusal or a lost connection latches `in_error` with an
-  error code and the reason (`fault()`) until the next accepted trajectory.
+  error code and the reason (`fault()`) until the next accepted trajectory (an error the
+  controller reports itself, such as an alarm, comes first in robot_status while it lasts).
 Like the reference client, any well-formed reply frame counts as the reply to the point
 in flight (a header-only reply included); a reply that carries a JOINT_TRAJ_PT payload of
 another sequence number is a late reply to an aborted trajectory and is ignored.
@@ -270,7 +271,8 @@ class SimpleMessageBackend(Backend):
             else:
                 status = RobotStatus(in_motion=sm.TRI_UNKNOWN, motion_possible=sm.TRI_FALSE,
                                      in_error=sm.TRI_TRUE, error_code=ERROR_NOT_CONNECTED)
-            if connected and self._fault is not None:
+            if connected and self._fault is not None and status.in_error != sm.TRI_TRUE:
+                # the controller's own active error (an alarm) comes first, then ours
                 status.in_error, status.error_code = sm.TRI_TRUE, int(self._fault[0])
             desired_p = desired_v = None
             t = 0.0
