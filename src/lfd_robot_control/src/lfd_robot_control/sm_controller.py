@@ -384,10 +384,10 @@ def main(argv=None):
     except OSError as exc:
         print(f"cannot listen on {args.host}: {exc}", file=sys.stderr)
         return 2
-    print(f"listening motion={ctl.motion_port} state={ctl.state_port}", flush=True)
     done = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in (signal.SIGINT, signal.SIGTERM):        # before the ports are announced
         signal.signal(sig, lambda *_: done.set())
+    print(f"listening motion={ctl.motion_port} state={ctl.state_port}", flush=True)
     while not done.wait(0.5):
         pass
     ctl.close()
