@@ -114,8 +114,10 @@ def fake_cell(joints):
     fake.close()
 
 
-ENTRY = st.one_of(
-    st.tuples(st.just("reply"), st.sampled_from([0, 0, 0, 1, 1, 2, 3, 4, 5, 6, 7, -1]),
+OK, BUSY = st.just(("reply", 0, 0)), st.just(("reply", 1, 0))
+ENTRY = st.one_of(                      # mostly SUCCESS, so that refusals come mid-stream too
+    OK, OK, OK, OK, OK, BUSY,
+    st.tuples(st.just("reply"), st.sampled_from([2, 3, 4, 5, 6, 7, -1]),
               st.sampled_from([0, 3001, 3003, 3011, 3013, 5001, 5006, 99999])),
     st.just(("header_only",)),
     st.tuples(st.just("foreign"), st.sampled_from([1, 10, 13, 15, 2001, 2017, 4242]),
