@@ -1,17 +1,24 @@
 """The README's demo: from the recorded demonstration to both robots executing it, headless,
-with its summary table and report folder, and nothing left running afterwards."""
+with its summary table and report folder, and nothing left running afterwards; on the
+simulated robots, and through each cell's vendor protocol (MotoROS, ABB RAPID server) to
+the simulated controllers."""
 import os
 import subprocess
 import sys
 
+import pytest
 import yaml
 
 
-def test_demo_end_to_end(tmp_path):
+@pytest.mark.parametrize("controller", ["simulated", "simple_message"])
+def test_demo_end_to_end(tmp_path, controller):
     report = tmp_path / "report"
-    out = subprocess.run([sys.executable, "-m", "lfd_demo.demo", "--report", str(report)],
-                         capture_output=True, text=True, timeout=600, env=os.environ)
+    out = subprocess.run([sys.executable, "-m", "lfd_demo.demo", "--report", str(report),
+                          "--controller", controller], capture_output=True, text=True, timeout=600, env=os.environ)
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
+    if controller == "simple_message":
+        assert "/gp8: motoros, /irb1600: abb_rapid" in out.stdout, out.stdout
+        assert "motoros to the simulated motoros controller" in out.stdout
     rows = {l.split("|")[1].strip(): l for l in out.stdout.splitlines()
             if l.startswith("| gp8 ") or l.startswith("| irb1600 ")}
     assert set(rows) == {"gp8", "irb1600"}, out.stdout
