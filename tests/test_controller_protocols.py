@@ -407,7 +407,7 @@ def test_motoros_busy_forever_aborts_and_stops(closing, joints, caplog):
     assert wait_for(lambda: b.state().status.error_code == ERROR_BUSY_TIMEOUT, 3.0)
     accepted = [r["sequence"] for r in points(ctl) if r["reply"] == (0, 0)]
     assert accepted == list(range(len(accepted))) and len(accepted) < 21    # the rest was not sent
-    assert commands(ctl)[-1] == "STOP_MOTION"
+    assert wait_for(lambda: commands(ctl)[-1] == "STOP_MOTION", 1.0)              # then the robot is stopped
     assert "stayed BUSY" in b.fault()[1] and "trajectory aborted" in caplog.text
     ctl.freeze(False)
     t, pos = ramp(b.state().positions, 0.1, 0.3, 4)

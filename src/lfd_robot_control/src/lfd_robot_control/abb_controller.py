@@ -70,7 +70,6 @@ import logging
 import math
 import select
 import signal
-import socket
 import sys
 import threading
 import time
@@ -80,7 +79,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import simple_message as sm
-from .connection import Connection, ConnectionClosed, listen
+from .connection import Connection, ConnectionClosed
+from .sim_server import SimServer
 
 log = logging.getLogger("lfd_robot_control.abb_controller")
 
@@ -182,7 +182,7 @@ class _MotionTask:
         self.advance(now)
 
 
-class AbbController:
+class AbbController(SimServer):
     """Simulated IRC5 with abb_driver's RAPID server (see the module docstring)."""
 
     def __init__(self, n_joints=6, host="127.0.0.1", motion_port=11000, state_port=11002,
@@ -190,9 +190,8 @@ class AbbController:
                  logger=None, clock=time.monotonic):
         if not 1 <= int(n_joints) <= ROBOT_AXES:
             raise ValueError(f"n_joints must be 1..{ROBOT_AXES} (robot axes; no external axes)")
+        super().__init__(host, {"motion": motion_port, "state": state_port})
         self.n = int(n_joints)
-        self.host = host
-        self.ports = {"motion": int(motion_port), "state": int(state_port)}
         self.max_points = int(max_points)
         if self.max_points < 1:
             raise ValueError("max_points must be >= 1")
@@ -216,54 +215,20 @@ class AbbController:
         self.dropped_points = 0
         self.replies = 0
         self.status_override = {}
-        self._stop = threading.Event()
-        self._listeners = {}
         self._conns = {}
-        self._threads = []
 
     # life cycle ---------------------------------------------------------------------------
     def start(self):
-        for kind in ("motion", "state"):
-            s = listen(self.host, self.ports[kind])
-            self.ports[kind] = s.getsockname()[1]
-            self._listeners[kind] = s
+        self._listen()
         for kind, serve in (("motion", self._serve_motion), ("state", self._serve_state)):
-            t = threading.Thread(target=self._server_loop, args=(kind, serve), daemon=True,
-                                 name=f"abb-{kind}-server")
-            t.start()
-            self._threads.append(t)
+            self._spawn(self._server_loop, kind, serve, name=f"abb-{kind}-server")
         self.log.info("simulated ABB RAPID server on %s: motion %d, state %d, %d axes",
                       self.host, self.motion_port, self.state_port, self.n)
         return self
 
-    @property
-    def motion_port(self):
-        return self.ports["motion"]
-
-    @property
-    def state_port(self):
-        return self.ports["state"]
-
-    def close(self):
-        self._stop.set()
-        for s in self._listeners.values():
-            try:
-                s.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            s.close()
+    def _open_connections(self):
         with self._lock:
-            conns = list(self._conns.values())
-        for c in conns:
-            c.close()
-        for t in self._threads:
-            t.join(timeout=2.0)
-
-    def __enter__(self):
-        return self.start()
-
-    def __exit__(self, *exc):
-        self.close()
+            return list(self._conns.values())
 
     # robot state ------------------------------------------------------------------------------
     def snapshot(self):

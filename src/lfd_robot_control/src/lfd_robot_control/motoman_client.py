@@ -234,7 +234,7 @@ class MotomanBackend(SimpleMessageBackend):
     def _check_reply_deadline(self, conn):
         """Requests wait for their reply in place (_request)."""
 
-    def _send_stop(self, conn, unanswered=0):
+    def _send_stop(self, conn):
         reply = self._ctrl(conn, mm.STOP_MOTION)
         if reply is None:
             self.log.error("%s: no reply to STOP_MOTION within %.1f s", conn.name, self.reply_timeout)

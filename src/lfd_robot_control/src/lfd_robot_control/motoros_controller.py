@@ -147,7 +147,8 @@ import numpy as np
 
 from . import motoman_message as mm
 from . import simple_message as sm
-from .connection import Connection, ConnectionClosed, listen
+from .connection import Connection, ConnectionClosed
+from .sim_server import SimServer
 
 log = logging.getLogger("lfd_robot_control.motoros_controller")
 
@@ -421,7 +422,7 @@ class _Session:
         self.last = None
 
 
-class MotorosController:
+class MotorosController(SimServer):
     def __init__(self, n_joints=6, n_groups=1, host="127.0.0.1", motion_port=mm.MOTION_PORT,
                  state_port=mm.STATE_PORT, io_port=mm.IO_PORT, byte_order="little", initial=None,
                  pulses_per_rad=1e5, max_speed=3.0, interpolation_period=0.004, queue_size=200,
@@ -430,9 +431,8 @@ class MotorosController:
             raise ValueError(f"n_joints must be 1..{MAX_AXES} (MotoPlus axes per group)")
         if not 1 <= int(n_groups) <= mm.MAX_GROUPS:
             raise ValueError(f"n_groups must be 1..{mm.MAX_GROUPS}")
+        super().__init__(host, {"motion": motion_port, "state": state_port, "io": io_port})
         self.n, self.n_groups = int(n_joints), int(n_groups)
-        self.host = host
-        self.ports = {"motion": motion_port, "state": state_port, "io": io_port}
         self.codec = mm.MotoCodec(byte_order)
         e = "<" if byte_order == "little" else ">"
         self._i32 = struct.Struct(e + "i")
@@ -464,9 +464,6 @@ class MotorosController:
         self.replies = []
         self.underruns = 0
         # networking
-        self._stop = threading.Event()
-        self._threads = []
-        self._listeners = {}
         self._motion = None                      # _Session
         self._io = None                          # _Session
         self._state = []                         # Connection, oldest first
@@ -514,10 +511,7 @@ class MotorosController:
 
     # life cycle -------------------------------------------------------------------------
     def start(self):
-        for kind in ("motion", "state", "io"):
-            s = listen(self.host, self.ports[kind])
-            self.ports[kind] = s.getsockname()[1]
-            self._listeners[kind] = s
+        self._listen()
         self._spawn(self._accept_loop)
         self.log.info("simulated MotoROS controller on %s: motion %d, state %d, io %d (%d groups of "
                       "%d axes, %s-endian)", self.host, self.motion_port, self.state_port, self.io_port,
@@ -525,40 +519,12 @@ class MotorosController:
         return self
 
     @property
-    def motion_port(self):
-        return self.ports["motion"]
-
-    @property
-    def state_port(self):
-        return self.ports["state"]
-
-    @property
     def io_port(self):
         return self.ports["io"]
 
-    def _spawn(self, target, *args):
-        t = threading.Thread(target=target, args=args, daemon=True)
-        t.start()
-        self._threads.append(t)
-
-    def close(self):
-        self._stop.set()
-        for s in self._listeners.values():
-            try:
-                s.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            s.close()
+    def _open_connections(self):
         with self._conn_lock:
-            conns = [s.conn for s in (self._motion, self._io) if s is not None] + list(self._state)
-        for c in conns:
-            c.close()
-        for t in self._threads:
-            t.join(timeout=2.0)
-
-    def wait(self):
-        while not self._stop.wait(0.5):
-            pass
+            return [s.conn for s in (self._motion, self._io) if s is not None] + list(self._state)
 
     # controller state ---------------------------------------------------------------------
     def _advance(self):

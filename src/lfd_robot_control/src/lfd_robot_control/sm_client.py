@@ -234,14 +234,13 @@ class SimpleMessageBackend(Backend):
         with self._lock:
             self._freeze(self.clock())
             stream, self._stream = self._stream, None
-            unanswered = int(stream is not None and stream.outstanding is not None)
             for c in self._pending:
                 if c[0] == "run":
                     c[1].fail("stopped before it started")
             self._pending = [c for c in self._pending if c[0] != "run"]
             if not self._up["motion"]:
                 return False
-            self._pending.append(("stop", unanswered, done, result))
+            self._pending.append(("stop", done, result))
         if stream is not None:
             stream.fail("stopped before the controller took the first point")
         self._wake()
@@ -347,10 +346,10 @@ class SimpleMessageBackend(Backend):
         self.log.error("trajectory aborted (%s): %d of %d points sent; the rest is discarded",
                        why, s.next, s.n)
 
-    def _refused(self, conn, stream, why, code, unanswered=0):
+    def _refused(self, conn, stream, why, code):
         """A controller refusal: abort the trajectory, latch the fault, stop the robot."""
         self._abort_stream(why, code, only=stream)
-        self._send_stop(conn, unanswered)
+        self._send_stop(conn)
 
     # plumbing ---------------------------------------------------------------------------
     def _wake(self):
@@ -430,6 +429,7 @@ class SimpleMessageBackend(Backend):
                 self._refuse_commands()
 
     def _motion_session(self, conn):
+        self._owed = 0                  # point requests sent on this connection and not yet answered
         while not self._closed.is_set():
             self._drain_wake()
             for cmd in self._take_commands():
@@ -444,8 +444,8 @@ class SimpleMessageBackend(Backend):
             with self._lock:
                 self._freeze(self.clock())
                 self._stream = None
-            cmd[3]["ok"] = self._send_stop(conn, cmd[1])
-            cmd[2].set()
+            cmd[2]["ok"] = self._send_stop(conn)
+            cmd[1].set()
         elif cmd[0] == "run":
             with self._lock:
                 self._stream = cmd[1]
@@ -466,6 +466,7 @@ class SimpleMessageBackend(Backend):
             if s.t0 is None:
                 s.t0 = s.sent_at
         conn.send(conn.codec.pack(s.point(i), sm.SERVICE_REQUEST))
+        self._owed += 1
         self.points_sent += 1
 
     def _check_reply_deadline(self, conn):
@@ -474,7 +475,7 @@ class SimpleMessageBackend(Backend):
             late = s is not None and s.outstanding is not None and \
                 self.clock() > s.reply_deadline(s.outstanding, self.reply_timeout)
         if late:
-            self._refused(conn, s, f"no reply from the controller to point {s.outstanding}", ERROR_NO_REPLY, 1)
+            self._refused(conn, s, f"no reply from the controller to point {s.outstanding}", ERROR_NO_REPLY)
 
     def _reply_sequence(self, codec, frame):
         """The sequence a JOINT_TRAJ_PT reply carries, None when it carries none (header-only
@@ -494,6 +495,7 @@ class SimpleMessageBackend(Backend):
             return
         if frame.comm_type != sm.SERVICE_REPLY:
             return
+        self._owed = max(0, self._owed - 1)
         seq = self._reply_sequence(conn.codec, frame)
         with self._lock:
             s = self._stream
@@ -517,21 +519,20 @@ class SimpleMessageBackend(Backend):
                     return frame
         return None
 
-    def _send_stop(self, conn, unanswered=0):
+    def _send_stop(self, conn):
         """STOP_TRAJECTORY as a request; True once the controller confirmed it. Replies come
-        in request order: with `unanswered` point requests still open, that many replies
-        without a sequence (header-only) are theirs; a reply naming another sequence is a
-        late one to a streamed point; any other reply is the STOP's."""
+        in request order: while point requests are still unanswered (`_owed`), that many
+        replies without a sequence (header-only) are theirs; a reply naming another sequence
+        is a late one to a streamed point; any other reply is the STOP's."""
         codec = conn.codec
         conn.send(codec.pack(sm.JointTrajPt(sm.STOP_TRAJECTORY), sm.SERVICE_REQUEST))
-        owed = [unanswered]
 
         def is_stop_reply(frame):
             seq = self._reply_sequence(codec, frame)
             if seq == sm.STOP_TRAJECTORY:
                 return True
-            if seq is not None or owed[0] > 0:
-                owed[0] = max(0, owed[0] - 1)
+            if seq is not None or self._owed > 0:
+                self._owed = max(0, self._owed - 1)
                 return False
             return True
 

@@ -29,7 +29,6 @@ import logging
 import math
 import select
 import signal
-import socket
 import sys
 import threading
 import time
@@ -37,7 +36,8 @@ import time
 import numpy as np
 
 from . import simple_message as sm
-from .connection import Connection, ConnectionClosed, listen
+from .connection import Connection, ConnectionClosed
+from .sim_server import SimServer
 
 log = logging.getLogger("lfd_robot_control.sm_controller")
 
@@ -111,16 +111,15 @@ class MotionQueue:
             return self.pos.copy(), self.vel.copy(), self.seg is not None
 
 
-class SimController:
+class SimController(SimServer):
     def __init__(self, n_joints=6, host="127.0.0.1", motion_port=11000,
                  state_port=11002, byte_order="little", float_width=4, rate=100.0, feedback=False,
                  buffer_size=16, initial=None, max_speed=1.0, record=None, logger=None,
                  header_only=False):
         if not 1 <= n_joints <= sm.MAX_JOINTS:
             raise ValueError(f"n_joints must be 1..{sm.MAX_JOINTS}")
+        super().__init__(host, {"motion": motion_port, "state": state_port})
         self.n = n_joints
-        self.host = host
-        self.ports = {"motion": motion_port, "state": state_port}
         self.codec = sm.Codec(byte_order, float_width)
         self.rate = float(rate)
         self.feedback = feedback
@@ -133,9 +132,6 @@ class SimController:
         self.received = []                      # dicts, one per JOINT_TRAJ_PT
         self._record_file = open(record, "a", buffering=1) if record else None
         self._record_lock = threading.Lock()
-        self._stop = threading.Event()
-        self._threads = []
-        self._listeners = {}
         self._motion_conn = None
         self._motion_lock = threading.Lock()
         self._conn_count = 0
@@ -147,48 +143,21 @@ class SimController:
 
     # life cycle ---------------------------------------------------------------------------
     def start(self):
-        for kind in ("motion", "state"):
-            s = listen(self.host, self.ports[kind])
-            self.ports[kind] = s.getsockname()[1]
-            self._listeners[kind] = s
+        self._listen()
         for kind in ("motion", "state"):
             self._spawn(self._accept_loop, kind)
         self.log.info("simulated simple_message controller on %s: motion %d, state %d (%s)",
                       self.host, self.ports["motion"], self.ports["state"], self.codec)
         return self
 
-    @property
-    def motion_port(self):
-        return self.ports["motion"]
-
-    @property
-    def state_port(self):
-        return self.ports["state"]
-
-    def _spawn(self, target, *args):
-        t = threading.Thread(target=target, args=args, daemon=True)
-        t.start()
-        self._threads.append(t)
+    def _open_connections(self):
+        with self._motion_lock:
+            return [] if self._motion_conn is None else [self._motion_conn]
 
     def close(self):
-        self._stop.set()
-        for s in self._listeners.values():
-            try:
-                s.shutdown(socket.SHUT_RDWR)        # stop listening now, even while select() holds it
-            except OSError:
-                pass
-            s.close()
-        with self._motion_lock:
-            if self._motion_conn is not None:
-                self._motion_conn.close()
-        for t in self._threads:
-            t.join(timeout=2.0)
+        super().close()
         if self._record_file:
             self._record_file.close()
-
-    def wait(self):
-        while not self._stop.wait(0.5):
-            pass
 
     # accepting ----------------------------------------------------------------------------
     def _accept_loop(self, kind):
