@@ -22,6 +22,18 @@ def shared_dir():
 
 
 @pytest.fixture(scope="session")
+def gp8_joints():
+    """The GP8 cell's joints as the control server sees them (controller joints from
+    joint_names.yaml, then the fingers)."""
+    import yaml
+    from lfd_robot_control.joints import JointSet
+    from lfd_task_planner.robot_model import RobotModel, expand_xacro
+    model = RobotModel.from_xml(expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro"))
+    names = yaml.safe_load((REPO / "robots/gp8/config/joint_names.yaml").read_text())["controller_joint_names"]
+    return JointSet.from_model(model, names)
+
+
+@pytest.fixture(scope="session")
 def ros_master(tmp_path_factory):
     """One rosmaster for the session; ROS_MASTER_URI points at it for this process."""
     master = RosMaster(log_dir=tmp_path_factory.mktemp("ros")).start()

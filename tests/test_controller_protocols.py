@@ -13,7 +13,6 @@ from polling import wait_for
 
 from lfd_robot_control import simple_message as sm
 from lfd_robot_control.abb_client import AbbBackend
-from lfd_robot_control.joints import JointSet
 from lfd_robot_control.protocols import PROTOCOLS, make_backend
 from lfd_robot_control.server import ControlServer
 from lfd_robot_control.sm_client import (ERROR_CONNECTION_LOST, ERROR_NO_REPLY, ERROR_NOT_CONNECTED,
@@ -26,12 +25,8 @@ FAST = dict(backoff_initial=0.05, backoff_max=0.3, reply_timeout=1.0)
 
 
 @pytest.fixture(scope="module")
-def joints():
-    from lfd_task_planner.robot_model import RobotModel, expand_xacro
-    import yaml
-    model = RobotModel.from_xml(expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro"))
-    names = yaml.safe_load((REPO / "robots/gp8/config/joint_names.yaml").read_text())["controller_joint_names"]
-    return JointSet.from_model(model, names)
+def joints(gp8_joints):
+    return gp8_joints
 
 
 @pytest.fixture

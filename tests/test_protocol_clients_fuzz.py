@@ -16,7 +16,6 @@ from polling import wait_for
 from lfd_robot_control import motoman_message as mm
 from lfd_robot_control import simple_message as sm
 from lfd_robot_control.connection import Connection, ConnectionClosed, listen
-from lfd_robot_control.joints import JointSet
 from lfd_robot_control.motoman_client import MotomanBackend
 from lfd_robot_control.server import ControlServer
 
@@ -95,12 +94,8 @@ class FakeMotoROS:
 
 
 @pytest.fixture(scope="module")
-def joints():
-    from lfd_task_planner.robot_model import RobotModel, expand_xacro
-    import yaml
-    model = RobotModel.from_xml(expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro"))
-    names = yaml.safe_load((REPO / "robots/gp8/config/joint_names.yaml").read_text())["controller_joint_names"]
-    return JointSet.from_model(model, names)
+def joints(gp8_joints):
+    return gp8_joints
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,6 @@ from polling import wait_for
 
 from lfd_robot_control import simple_message as sm
 from lfd_robot_control.connection import listen
-from lfd_robot_control.joints import JointSet
 from lfd_robot_control.server import ControlServer
 from lfd_robot_control.sm_client import ERROR_CONNECTION_LOST, ERROR_NOT_CONNECTED, SimpleMessageBackend
 from lfd_robot_control.sm_controller import SimController
@@ -240,12 +239,8 @@ def test_controller_streaming_flow_control_and_stop(controller):
 # --- the client back-end against the simulated controller ----------------------------------
 
 @pytest.fixture(scope="module")
-def joints():
-    from lfd_task_planner.robot_model import RobotModel, expand_xacro
-    import yaml
-    model = RobotModel.from_xml(expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro"))
-    names = yaml.safe_load((REPO / "robots/gp8/config/joint_names.yaml").read_text())["controller_joint_names"]
-    return JointSet.from_model(model, names)
+def joints(gp8_joints):
+    return gp8_joints
 
 
 @pytest.fixture
