@@ -132,6 +132,23 @@ def test_a_controller_that_never_answers_is_named_not_waited_for_forever(closing
     assert b.state().status.in_error == 1 and b.state().status.error_code == ERROR_NO_REPLY
 
 
+def test_stop_does_not_wait_for_a_trajectory_the_controller_has_not_taken(closing, joints):
+    import threading
+    ctl = generic(closing)
+    ctl.hold_replies = True
+    b, server = connect(closing, SimpleMessageBackend, joints, ctl, reply_timeout=2.0)
+    t, pos = ramp(b.state().positions, 0.1, 0.5, 6)
+    result = {}
+    th = threading.Thread(target=lambda: result.update(res=run(server, joints, t, pos)))
+    th.start()
+    assert wait_for(lambda: len(ctl.received) == 1, 1.0)
+    t0 = time.monotonic()
+    assert server.stop().ok                                   # the STOP is answered, point 0 never
+    assert time.monotonic() - t0 < 0.3
+    th.join(3.0)
+    assert not result["res"].ok and "stopped before" in result["res"].message
+
+
 def test_download_sends_every_point_as_topic_and_the_controller_runs_at_the_end(closing, joints):
     ctl = generic(closing)
     b, server = connect(closing, DownloadBackend, joints, ctl)

@@ -7,8 +7,9 @@
   it is bad it is rejected and the running one continues untouched; if it is good the
   running one is stopped (as stop_motion does) and the new one starts from where the robot
   stopped.
-- stop(): halt now; the back-end confirms.
-Commands are serialised: one execute()/stop() at a time.
+- stop(): halt now; the back-end confirms. It does not wait for a command in progress (a
+  trajectory waiting for the controller to take its first point is cancelled by it).
+Trajectory commands are serialised: one execute() at a time.
 """
 import logging
 import threading
@@ -73,9 +74,8 @@ class ControlServer:
             return CommandResult(True, msg, preempted)
 
     def stop(self):
-        with self._lock:
-            ok = self.backend.stop()
-            return CommandResult(ok, "stopped" if ok else "stop not confirmed by the controller")
+        ok = self.backend.stop()
+        return CommandResult(ok, "stopped" if ok else "stop not confirmed by the controller")
 
     def state(self):
         return self.backend.state()
