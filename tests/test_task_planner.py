@@ -130,6 +130,9 @@ keyframes:
 def test_unreachable_place_names_the_keyframe():
     planner = usecase.planner("gp8")
     objects, origin = usecase.workcell()
+    pedestal = np.eye(4)
+    pedestal[:3, 3] = [2.5, 0.0, -0.05]                   # something to put it on, out of reach
+    objects["pedestal"] = WorldObject("pedestal", pedestal, [("box", (0.2, 0.2, 0.1), np.eye(4))])
     result = planner.plan(_task([2.5, 0.0, 0.0237]), objects, np.eye(4), {}, budget=10.0)
     assert result.code == ec.NO_IK_SOLUTION
     assert result.failed_keyframe == 1 and result.trajectory is None
@@ -191,3 +194,45 @@ def test_supports_found_on_a_plane_floor_and_a_box():
         "other": WorldObject("other", far, [("box", (0.04, 0.04, 0.04), np.eye(4))]),
     })
     assert sorted(world.objects_near("box", up, 0.002)) == ["floor", "plinth"]
+
+
+def _relative(origin, pose):
+    return list((invert(origin) @ pose)[:3, 3])
+
+
+@pytest.mark.parametrize("case", ["into the table", "into a box waiting to be picked", "in mid-air"])
+def test_physically_impossible_places_are_refused_by_name(case):
+    """Places the old planner answered SUCCESS for: 10 mm into the table, 16.4 mm into
+    another box (one still to be picked), 0.25 m above any support."""
+    planner = usecase.planner("gp8")
+    objects, origin = usecase.workcell()
+    spot = [0.321, -0.534, 0.0237]
+    if case == "into the table":
+        where, expect, code = [spot[0], spot[1], spot[2] - 0.010], "10.0 mm into 'table'", ec.GOAL_IN_COLLISION
+    elif case == "in mid-air":
+        where, expect, code = [spot[0], spot[1], spot[2] + 0.25], "resting on nothing", ec.INVALID_GOAL_CONSTRAINTS
+    else:
+        other = _relative(origin, objects["yellow_box"].pose)
+        where, expect, code = [other[0] + 0.01, other[1], other[2] + 0.0474 - 0.0164], \
+            "mm into 'yellow_box'", ec.GOAL_IN_COLLISION
+    result = planner.plan(_task(where), objects, origin, {}, budget=10.0)
+    assert result.code == code and result.failed_keyframe == 1, result.message
+    assert result.message.startswith("keyframe 1 (place 'blue_box'): the place ") and expect in result.message
+    assert result.seconds < 0.5                                    # refused before any motion planning
+    if "yellow" in expect:
+        depth = float(result.message.split("puts 'blue_box' ")[1].split(" mm")[0])
+        assert 10.0 < depth < 20.0, result.message
+
+
+def test_a_place_resting_on_another_box_is_accepted():
+    planner = usecase.planner("gp8")
+    objects, origin = usecase.workcell()
+    top = _relative(origin, objects["yellow_box"].pose)
+    result = planner.plan(_task([top[0], top[1], top[2] + 0.0474 + 0.0005]), objects, origin, {}, budget=10.0)
+    assert result.code == ec.SUCCESS, result.message
+    planner.cfg.require_support = False                            # hovering allowed when asked for
+    try:
+        result = planner.plan(_task([0.321, -0.534, 0.0237 + 0.05]), objects, origin, {}, budget=10.0)
+        assert result.code == ec.SUCCESS, result.message
+    finally:
+        planner.cfg.require_support = True

@@ -12,6 +12,7 @@ from . import error_codes as ec
 from . import free_motion, timing
 from .cartesian import straight_line
 from .grasps import score, shape_grasps
+from .placement import check_place
 from .planning_world import PlanningWorld
 from .trajectory import TrajectoryBuilder
 from .transforms import invert, pose_to_matrix
@@ -30,6 +31,8 @@ class PlannerConfig:
     free_motion_budget: float = 2.0        # s per free motion (within the request budget)
     sample_dt: float = 0.02                # s between trajectory points
     support_distance: float = 0.002        # m: objects this close at pick/place are supports
+    place_tolerance: float = 0.001         # m a place may overlap another object
+    require_support: bool = True           # a placed object must rest on something
 
 
 class PlanningFailure(Exception):
@@ -200,6 +203,7 @@ class TaskPlanner:
                 feedback(i, count, "pick", f"planning pick of '{pick.object}'")
             obj = objects[pick.object]
             t_place = origin @ pose_to_matrix(place.position, place.orientation)
+            self._check_place(place, obj, t_place, objects, poses)
             targets.append((place.object, t_place))
             plan = self._plan_pair(pick, place, obj, poses[pick.object], t_place, q_arm, fingers,
                                    deadline, cancelled)
@@ -227,9 +231,34 @@ class TaskPlanner:
         traj = builder.build()
         problems = self.verify(traj, events, objects, targets)
         if problems:
-            raise PlanningFailure(ec.INVALID_MOTION_PLAN, "the planned trajectory failed verification: "
-                                  + "; ".join(problems[:3]))
+            kf = self._keyframe_at(traj, getattr(problems[0], "point", None))
+            where = f"keyframe {kf}: " if kf >= 0 else ""
+            raise PlanningFailure(ec.INVALID_MOTION_PLAN, f"{where}the planned trajectory failed verification: "
+                                  + "; ".join(problems[:3]), kf)
         return PlanResult(ec.SUCCESS, f"planned {count} keyframes", traj, events=events)
+
+    @staticmethod
+    def _keyframe_at(traj, point):
+        """The keyframe whose segment holds trajectory point `point` (-1 when unknown)."""
+        if point is None:
+            return -1
+        for seg in traj.segments:
+            if seg.first_point <= point <= seg.last_point:
+                return seg.keyframe_index
+        return -1
+
+    def _check_place(self, place, obj, t_place, objects, poses):
+        """A place must not push the object into another (the table, a stacked box, a box
+        still waiting to be picked) and must leave it resting on something."""
+        others = {k: (objects[k].shapes, poses[k]) for k in objects}
+        problems = check_place(obj.id, obj.shapes, t_place, others, tolerance=self.cfg.place_tolerance,
+                               gap=self.cfg.support_distance)
+        if not self.cfg.require_support:
+            problems = [p for p in problems if p.kind != "unsupported"]
+        if problems:
+            p = problems[0]
+            code = ec.GOAL_IN_COLLISION if p.kind == "penetration" else ec.INVALID_GOAL_CONSTRAINTS
+            raise PlanningFailure(code, f"keyframe {place.index} (place '{obj.id}'): {p.text}", place.index)
 
     def verify(self, traj, events, objects, targets):
         """Problems of a trajectory replayed against the scene (see verify.py); targets lists

@@ -8,6 +8,16 @@ from .transforms import invert, rotation_angle_between
 CONTACT_STAGES = ("close", "release")
 
 
+class Finding(str):
+    """A problem's text, with the trajectory point it concerns (None for the whole), so
+    that the planner can name the keyframe."""
+
+    def __new__(cls, text, point=None):
+        obj = super().__new__(cls, text)
+        obj.point = None if point is None else int(point)
+        return obj
+
+
 def link_radii(model, links):
     """Radius around each link frame that bounds its collision geometry (for motion bounds)."""
     out = {}
@@ -42,25 +52,25 @@ def verify(traj, events, model, world, places, velocity_limits, gripper_links,
         return problems
     if np.any(np.diff(t) <= 0):
         k = int(np.argmax(np.diff(t) <= 0))
-        problems.append(f"time_from_start not strictly increasing at point {k + 1}")
+        problems.append(Finding(f"time_from_start not strictly increasing at point {k + 1}", k + 1))
     lo, hi = model.limits(names)
     bad = np.argwhere((q < lo - 1e-9) | (q > hi + 1e-9))
     if len(bad):
         k, j = bad[0]
-        problems.append(f"point {k}: joint '{names[j]}' = {q[k, j]:.6f} outside [{lo[j]}, {hi[j]}]")
+        problems.append(Finding(f"point {k}: joint '{names[j]}' = {q[k, j]:.6f} outside [{lo[j]}, {hi[j]}]", k))
     vmax = np.asarray(velocity_limits)
     over = np.argwhere(np.abs(qd) > vmax * (1 + 1e-6) + 1e-9)
     if len(over):
         k, j = over[0]
-        problems.append(f"point {k}: joint '{names[j]}' velocity {qd[k, j]:.4f} exceeds {vmax[j]:.4f}")
+        problems.append(Finding(f"point {k}: joint '{names[j]}' velocity {qd[k, j]:.4f} exceeds {vmax[j]:.4f}", k))
     dt = np.diff(t)
     if np.all(dt > 0):
         mean_v = np.abs(np.diff(q, axis=0)) / dt[:, None]
         over = np.argwhere(mean_v > vmax * 1.01 + 1e-9)
         if len(over):
             k, j = over[0]
-            problems.append(f"points {k}-{k + 1}: joint '{names[j]}' moves at {mean_v[k, j]:.4f} "
-                            f"between points, limit {vmax[j]:.4f}")
+            problems.append(Finding(f"points {k}-{k + 1}: joint '{names[j]}' moves at {mean_v[k, j]:.4f} "
+                                    f"between points, limit {vmax[j]:.4f}", k + 1))
     if problems:
         return problems
     problems.extend(_replay(traj, events, model, world, places, gripper_links, max_motion,
@@ -142,8 +152,8 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
 
     def report(found):
         k, pairs = found
-        problems.append(f"collision between point {k - 1} and {k} (stage '{stage[k]}'): "
-                        f"{', '.join(' - '.join(p) for p in pairs)}")
+        problems.append(Finding(f"collision between point {k - 1} and {k} (stage '{stage[k]}'): "
+                                f"{', '.join(' - '.join(p) for p in pairs)}", k))
         return problems
 
     for k in range(1, len(traj.times)):
@@ -179,7 +189,7 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
         for _, kind, obj, link in by_index[k]:
             t_link = tf[link][k]
             if kind == "detach" and obj not in held:
-                problems.append(f"point {k}: releases '{obj}', which is not held")
+                problems.append(Finding(f"point {k}: releases '{obj}', which is not held", k))
                 continue
             if kind == "attach":
                 t_obj = world.object_pose(obj)
@@ -197,15 +207,15 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
                     dp = float(np.linalg.norm(t_obj[:3, 3] - t_target[:3, 3]))
                     dr = rotation_angle_between(t_obj[:3, :3], t_target[:3, :3])
                     if tid != obj:
-                        problems.append(f"point {k}: released '{obj}' but the task places '{tid}' here")
+                        problems.append(Finding(f"point {k}: released '{obj}' but the task places '{tid}' here", k))
                     elif dp > place_tolerance[0] or dr > place_tolerance[1]:
-                        problems.append(f"'{obj}' ends {dp * 1000:.2f} mm / {dr:.4f} rad from its place pose")
+                        problems.append(Finding(f"'{obj}' ends {dp * 1000:.2f} mm / {dr:.4f} rad from its place pose", k))
     found = batch.check()
     if found:
         return report(found)
     for obj in held:
-        problems.append(f"'{obj}' is still held at the end of the trajectory")
+        problems.append(Finding(f"'{obj}' is still held at the end of the trajectory", len(traj.times) - 1))
     missing = set(places) - {e[0] for e in events if e[1] == "detach"}
     if missing:
-        problems.append(f"no release at points {sorted(missing)}")
+        problems.append(Finding(f"no release at points {sorted(missing)}", min(missing)))
     return problems
