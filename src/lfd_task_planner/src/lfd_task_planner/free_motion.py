@@ -8,10 +8,12 @@ _OMPL_QUIET = False
 
 
 def _quiet_ompl():
+    """OMPL prints to stderr by itself (a failing plan once wrote 787,050 lines); the
+    planner reports every failure in its own words, so OMPL stays silent."""
     global _OMPL_QUIET
     if not _OMPL_QUIET:
         from ompl import util as ou
-        ou.setLogLevel(ou.LOG_WARN)
+        ou.setLogLevel(ou.LOG_NONE)
         _OMPL_QUIET = True
 
 
@@ -45,6 +47,8 @@ def plan(q_start, q_goal, is_valid, lower, upper, budget=1.0, max_step=0.05, sim
     is valid, or None when none was found within `budget` seconds or `cancelled()` turned
     true (checked every slice_s seconds; the planner keeps its tree between slices)."""
     q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
+    if not (is_valid(q_start) and is_valid(q_goal)):
+        return None                     # no search can help (OMPL would spin on it)
     if segment_free(q_start, q_goal, is_valid, max_step, valid_batch):
         return np.array([q_start, q_goal])
     _quiet_ompl()
