@@ -90,11 +90,55 @@ def test_bad_requests_answer_with_keyframe_and_node_keeps_serving(cell_nodes, sh
         assert res.failed_keyframe == keyframe, res.message
         assert not res.trajectory.points
         assert node.alive()
-    # unreachable place: the task origin far away
+    # the task origin far away: the first place would leave the box in the air off the table
     res = plan(TASK_TEXT, origin_msg((3.0, 0.0, 0.0)), 5.0)
-    assert res.error_code.val == E.NO_IK_SOLUTION and res.failed_keyframe == 1
-    assert res.message.startswith("keyframe 1 (place 'blue_box')") and not res.trajectory.points
+    assert res.error_code.val == E.INVALID_GOAL_CONSTRAINTS and res.failed_keyframe == 1
+    assert res.message.startswith("keyframe 1 (place 'blue_box'): the place leaves 'blue_box' resting on nothing")
+    assert not res.trajectory.points
     # and a good one still plans
+    assert plan(TASK_TEXT, origin_msg(), 30.0).error_code.val == E.SUCCESS
+
+
+def test_every_request_field_is_checked_and_always_answered(cell_nodes, rospy_client):
+    """Hostile values in every field of the service and the action: each answered with a
+    MoveIt code and a message naming the field; the node keeps serving."""
+    import actionlib
+    from actionlib_msgs.msg import GoalStatus
+    from lfd_msgs.msg import MoveItErrorCodes as E, PlanTaskAction, PlanTaskGoal
+
+    node, plan, _ = cell_nodes("gp8")
+    inf, nan = float("inf"), float("nan")
+
+    def origin(**kw):
+        o = origin_msg()
+        for k, v in kw.items():
+            part, axis = k.split("_")
+            setattr(getattr(o, part), axis, v)
+        return o
+
+    surrogate = TASK_TEXT.replace("- yellow_box", '- "yellow\\ud800box"')
+    cases = [
+        (TASK_TEXT, origin(position_x=inf), 5.0, "task_origin.position.x: inf"),
+        (TASK_TEXT, origin(orientation_w=nan), 5.0, "task_origin.orientation.w: nan"),
+        (TASK_TEXT, origin(orientation_w=0.0), 5.0, "norm 0.0000"),
+        (TASK_TEXT, origin(orientation_w=2.0), 5.0, "norm 2.0000"),
+        (TASK_TEXT, origin_msg(), nan, "planning_time: nan"),
+        (TASK_TEXT, origin_msg(), inf, "planning_time: inf"),
+        (TASK_TEXT, origin_msg(), -1.0, "planning_time: -1.0"),
+        (surrogate, origin_msg(), 5.0, ""),
+    ]
+    for text, o, budget, needle in cases:
+        res = plan(text, o, budget)
+        assert res.error_code.val not in (0, E.SUCCESS), res.message
+        assert needle in res.message and len(res.message) <= 2000, res.message
+        assert node.alive()
+    client = actionlib.SimpleActionClient("/gp8/plan_task", PlanTaskAction)
+    assert client.wait_for_server(rospy_client.Duration(30))
+    client.send_goal(PlanTaskGoal(TASK_TEXT, origin(position_y=-inf), 5.0))
+    assert client.wait_for_result(rospy_client.Duration(30))
+    assert client.get_state() == GoalStatus.ABORTED
+    result = client.get_result()
+    assert result.error_code.val == E.INVALID_GOAL_CONSTRAINTS and "task_origin.position.y" in result.message
     assert plan(TASK_TEXT, origin_msg(), 30.0).error_code.val == E.SUCCESS
 
 
