@@ -236,3 +236,21 @@ def test_a_place_resting_on_another_box_is_accepted():
         assert result.code == ec.SUCCESS, result.message
     finally:
         planner.cfg.require_support = True
+
+
+@pytest.mark.parametrize("cell", ["gp8", "irb1600"])
+def test_the_wrist_does_not_wind_up(cell):
+    """Among the 2*pi turns and the grasp symmetries, the planner keeps every joint within
+    half a turn of mid-range: in the use case and over five chained back-and-forth cycles
+    (before: joint 6 reached -5.48 / +5.47 rad in the use case, 5.94 rad in the cycles)."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_task_planner_node import long_task
+    planner = usecase.planner(cell)
+    objects, origin = usecase.workcell()
+    task = mtdf.parse((Path(__file__).parent / "data/usecase_task.mtdf.yaml").read_text())
+    for t in (task, mtdf.parse(long_task(5))):
+        result = planner.plan(t, objects, origin, {}, budget=60.0)
+        assert result.code == ec.SUCCESS, result.message
+        q = result.trajectory.positions[:, :6]
+        assert np.all(np.abs(q - planner.mid_range) <= np.pi + 1e-6), np.abs(q).max(axis=0)

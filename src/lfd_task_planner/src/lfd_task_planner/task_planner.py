@@ -33,6 +33,7 @@ class PlannerConfig:
     support_distance: float = 0.002        # m: objects this close at pick/place are supports
     place_tolerance: float = 0.001         # m a place may overlap another object
     require_support: bool = True           # a placed object must rest on something
+    winding_cost: float = 10.0             # per rad a joint lies beyond half a turn from mid-range
 
 
 class PlanningFailure(Exception):
@@ -102,6 +103,8 @@ class TaskPlanner:
         self.velocity_limits = np.array([model.joints[j].velocity for j in self.joint_names])
         self.amax_fingers = np.full(len(self.finger_joints), self.cfg.gripper_acceleration)
         self.tip_offset = self._fingertip_offset()
+        lo, hi = self.arm.chain.lower, self.arm.chain.upper
+        self.mid_range = np.where(np.isfinite(lo) & np.isfinite(hi), (lo + hi) / 2.0, 0.0)
 
     # cell facts -----------------------------------------------------------------------
     def _gripper_links(self):
@@ -311,8 +314,23 @@ class TaskPlanner:
         gs.sort(key=lambda g: -min(score(g, t_obj), score(g, t_place)))
         return gs[: self.cfg.max_grasps]
 
+    def _motion_cost(self, cand, t_obj, t_place, q_cur):
+        """Joint cost (configuration_cost) of going from q_cur to the grasp and on to the
+        place with this grasp, collisions ignored (a ranking, not a check)."""
+        best = np.inf
+        for q_pick in self.arm.ik(t_obj @ cand.tcp_in_object, link=self.tcp, seed=q_cur, all_solutions=True)[:4]:
+            c = self.configuration_cost(q_pick, q_cur)
+            places = self.arm.ik(t_place @ cand.tcp_in_object, link=self.tcp, seed=q_pick, all_solutions=True)
+            if places:
+                best = min(best, c + min(self.configuration_cost(q, q_pick) for q in places))
+        return best
+
     def _plan_pair(self, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline, cancelled):
         candidates = self._grasp_candidates(obj, t_obj, t_place)
+        # equally good grasps (the symmetries of a box): the one the arm reaches with least
+        # joint travel and no wrist winding first
+        candidates.sort(key=lambda g: (-round(min(score(g, t_obj), score(g, t_place)), 3),
+                                       self._motion_cost(g, t_obj, t_place, q_cur)))
         if not candidates:
             raise PlanningFailure(ec.PLANNING_FAILED,
                                   f"keyframe {pick.index}: no grasp of '{obj.id}' fits the gripper "
@@ -335,9 +353,22 @@ class TaskPlanner:
                               f"(all {len(candidates)} grasp candidates failed)", worst.keyframe)
 
     def _iks(self, target, seed, valid, limit=4):
-        """Up to `limit` valid IK solutions for the tcp pose, nearest the seed first."""
+        """Up to `limit` valid IK solutions for the tcp pose, the cheapest first (see
+        configuration_cost: little joint travel, and no winding beyond half a turn from
+        mid-range)."""
         sols = self.arm.ik(target, link=self.tcp, seed=seed, accept=valid, all_solutions=True)
+        sols.sort(key=lambda q: self.configuration_cost(q, seed))
         return sols[:limit]
+
+    def configuration_cost(self, q, seed):
+        """Joint travel from the seed (rad), plus a steep price per radian that a joint is
+        more than half a turn from the middle of its range: among the 2*pi turns of a wrist,
+        the one near the middle wins even when another one is nearer, so that repeated
+        cycles do not wind the wrist up."""
+        q = np.asarray(q, float)
+        travel = 0.0 if seed is None else float(np.abs(q - np.asarray(seed, float)).sum())
+        excess = np.maximum(0.0, np.abs(q - self.mid_range) - np.pi)
+        return travel + self.cfg.winding_cost * float(excess.sum())
 
     def _line(self, q, target, valid):
         return straight_line(self.arm, q, target, self.tcp, self.cfg.cartesian_step, accept=valid)
