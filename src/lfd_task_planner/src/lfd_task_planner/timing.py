@@ -73,12 +73,19 @@ def _parameterize_smooth(path, vmax, amax, dt):
     traj = inst.compute_trajectory(0.0, 0.0)
     if traj is None:
         raise TimingError("no feasible time profile within the velocity and acceleration limits")
-    n = max(2, int(np.ceil(traj.duration / dt)) + 1)
-    ts = np.linspace(0.0, traj.duration, n)
-    q, qd, qdd = traj(ts), traj(ts, 1), traj(ts, 2)
+    # TOPP-RA holds the limits at its grid points; in between, the spline's curvature can
+    # push a joint's acceleration over (by up to 17 % seen). Slowing time by k divides the
+    # velocities by k and the accelerations by k^2, so the samples end within both limits.
+    # (Re-running TOPP-RA with the offending limits lowered was tried: no shorter, slower.)
+    fine = np.linspace(0.0, traj.duration, max(200, 4 * int(np.ceil(traj.duration / dt))))
+    ratio = float(np.max(np.abs(traj(fine, 2)) / np.asarray(amax)))
+    k = max(1.0, np.sqrt(ratio) * (1.0 + 1e-6))
+    n = max(2, int(np.ceil(k * traj.duration / dt)) + 1)
+    tau = np.linspace(0.0, traj.duration, n)
+    q, qd, qdd = traj(tau), traj(tau, 1) / k, traj(tau, 2) / k ** 2
     q[0], q[-1] = path[0], path[-1]
     qd[0], qd[-1] = 0.0, 0.0
-    return ts, q, qd, qdd
+    return tau * k, q, qd, qdd
 
 
 def cubic_move(q_from, q_to, vmax, amax, dt=0.02):
