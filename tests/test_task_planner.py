@@ -257,3 +257,19 @@ def test_the_wrist_does_not_wind_up(cell):
         # and the accelerations as reported stay within the configured limit (were up to 17 % over)
         qdd = np.abs(result.trajectory.accelerations[:, :6])
         assert qdd.max() <= planner.cfg.acceleration * (1 + 1e-6), qdd.max()
+
+
+def test_return_to_start_ends_the_program_where_it_began():
+    planner = usecase.planner("irb1600")
+    objects, origin = usecase.workcell()
+    task = mtdf.parse((Path(__file__).parent / "data/usecase_task.mtdf.yaml").read_text())
+    start = {j: 0.1 for j in planner.arm_joints}
+    planner.cfg.return_to_start = True
+    try:
+        result = planner.plan(task, objects, origin, start, budget=30.0)
+    finally:
+        planner.cfg.return_to_start = False
+    assert result.code == ec.SUCCESS, result.message
+    traj = result.trajectory
+    assert np.allclose(traj.positions[-1, :6], 0.1) and np.allclose(traj.velocities[-1], 0.0)
+    assert traj.segments[-1].stage == "return" and traj.segments[-1].keyframe_index == 7

@@ -34,6 +34,7 @@ class PlannerConfig:
     place_tolerance: float = 0.001         # m a place may overlap another object
     require_support: bool = True           # a placed object must rest on something
     winding_cost: float = 10.0             # per rad a joint lies beyond half a turn from mid-range
+    return_to_start: bool = False          # end the program where it started ('return' stage)
 
 
 class PlanningFailure(Exception):
@@ -187,6 +188,7 @@ class TaskPlanner:
                                       f"task: object '{d}' is not in the planning scene", -1)
         self.checker.set_world(objects)
         q_arm = np.array([float(start.get(j, 0.0)) for j in self.arm_joints])
+        q_home = q_arm.copy()
         fingers = np.array([float(start.get(j, 0.0)) for j in self.finger_joints])
         if not self.arm.chain.within_limits(q_arm):
             raise PlanningFailure(ec.START_STATE_INVALID, "start state: arm joints outside their limits")
@@ -230,6 +232,8 @@ class TaskPlanner:
             self.checker.move_object(pick.object, t_place)
             if feedback:
                 feedback(i + 1, count, "place", f"placed '{place.object}'")
+        if self.cfg.return_to_start and count:
+            pending.append(self._return_home(q_arm, q_home, fingers, task.keyframes[-1], deadline, cancelled))
         self._flush(builder, pending)
         traj = builder.build()
         problems = self.verify(traj, events, objects, targets)
@@ -271,6 +275,17 @@ class TaskPlanner:
         self.verifier.set_world(objects)
         return verify(traj, events, self.model, self.verifier, places, self.velocity_limits,
                       self.gripper_links, support_distance=self.cfg.support_distance)
+
+    def _return_home(self, q_arm, q_home, fingers, last, deadline, cancelled):
+        """The 'return' stage: a free motion from the last retreat back to the start."""
+        budget = min(self.cfg.free_motion_budget, max(0.05, deadline - time.perf_counter()))
+        path = free_motion.plan(q_arm, q_home, self._valid(fingers), self.arm.chain.lower, self.arm.chain.upper,
+                                budget, self.cfg.joint_step, cancelled=cancelled,
+                                valid_batch=self._valid_batch(fingers))
+        if path is None:
+            raise PlanningFailure(ec.PLANNING_FAILED, f"keyframe {last.index}: no collision-free path back "
+                                  f"to the start configuration within {budget:.2f} s", last.index)
+        return ("arm", "return", last, free_motion.densify(path, self.cfg.path_step))
 
     def _open(self):
         return np.array(self.gd.pregrasp_posture, dtype=float)
