@@ -2,8 +2,15 @@
 """Task planning benchmark: the thesis use case on both cells over many seeds, and the
 scaling of planning time with the number of boxes moved. Prints Markdown tables.
 
+Also: the program the use case gives (cycle time, joint travel, peak |joint 6|), and a
+workspace table: the use case with its stack spot moved over a grid of the table at several
+yaws, on both cells, with the success rate and, for each failure, its cause as the planner
+names it.
+
 Run: source scripts/env.sh && python bench/plan_bench.py [--seeds 20] [--boxes 1,2,5,10,20]
+     [--grid 5] [--yaws 4] [--skip-scaling] [--skip-workspace]
 """
+import re
 import argparse
 import math
 import os
@@ -72,12 +79,91 @@ def run(planner, task, objects, origin, seeds, budget):
     return times, ok, durations, failures
 
 
+CAUSES = [   # (pattern in the planner's message, cause)
+    (r"mm into '([^']+)'", "place overlaps an object"),
+    (r"resting on nothing", "place has no support"),
+    (r"place pose unreachable", "place out of reach (no IK)"),
+    (r"no collision-free IK solution for the grasp", "pick out of reach (no IK)"),
+    (r"transport path", "no transport path"),
+    (r"path to the pre-grasp", "no path to the pre-grasp"),
+    (r"no straight (approach|lift|descent|retreat)", "no straight approach/lift/descent/retreat"),
+    (r"failed verification", "verification"),
+    (r"budget exhausted", "budget exhausted"),
+]
+
+
+def cause(message):
+    for pattern, name in CAUSES:
+        if re.search(pattern, message):
+            return name
+    return "other: " + message[:60]
+
+
+def stack_origin(task, x, y, yaw):
+    """A task origin that puts the first place (the stack's base) at (x, y), turned by yaw."""
+    p = np.asarray(task.keyframes[1].position, float)
+    c, s_ = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+    origin = np.eye(4)
+    origin[:3, :3] = rot
+    origin[:3, 3] = np.array([x, y, -0.001]) - rot @ np.array([p[0], p[1], 0.0])
+    return origin
+
+
+def program_figures(planner, task, objects, origin):
+    result = planner.plan(task, objects, origin, {}, budget=30.0)
+    if result.code != 1:
+        return None
+    q = result.trajectory.positions[:, :len(planner.arm_joints)]
+    return (result.trajectory.duration, float(np.abs(np.diff(q, axis=0)).sum()), float(np.abs(q[:, 5]).max()),
+            float(np.abs(result.trajectory.accelerations[:, :6]).max()))
+
+
+def workspace(planners, cells, grid, yaws, budget=10.0):
+    from lfd_demo import usecase
+    from lfd_task_planner import mtdf
+    xs = np.linspace(0.30, 0.70, grid)
+    ys = np.linspace(-0.40, 0.40, grid)
+    angles = [2 * math.pi * k / yaws for k in range(yaws)]
+    print(f"\n## Workspace: the use case with its stack spot on a {grid} x {grid} grid "
+          f"(x {xs[0]:.2f}..{xs[-1]:.2f} m, y {ys[0]:.2f}..{ys[-1]:.2f} m) at {yaws} yaws\n")
+    print("| robot | tasks | success | median planning s | failures by cause |")
+    print("|---|---:|---:|---:|---|")
+    for cell in cells:
+        objects, _ = usecase.workcell()
+        task = mtdf.parse((REPO / "tests/data/usecase_task.mtdf.yaml").read_text(), set(objects))
+        ok, times, causes, examples = 0, [], {}, {}
+        for x in xs:
+            for y in ys:
+                for yaw in angles:
+                    objects, _ = usecase.workcell()
+                    t0 = time.perf_counter()
+                    r = planners[cell].plan(task, objects, stack_origin(task, x, y, yaw), {}, budget=budget)
+                    times.append(time.perf_counter() - t0)
+                    if r.code == 1:
+                        ok += 1
+                        continue
+                    c = cause(r.message)
+                    causes[c] = causes.get(c, 0) + 1
+                    examples.setdefault(c, f"({x:.2f}, {y:.2f}, {math.degrees(yaw):.0f} deg): {r.message[:160]}")
+        n = len(times)
+        summary = ", ".join(f"{k} {v}" for k, v in sorted(causes.items(), key=lambda kv: -kv[1]))
+        print(f"| {cell} | {n} | {ok}/{n} | {statistics.median(times):.3f} | {summary or '-'} |")
+        for c, ex in examples.items():
+            print(f"|   e.g. {c} | | | | {ex} |")
+        sys.stdout.flush()
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--boxes", default="1,2,5,10,20")
     parser.add_argument("--scaling-seeds", type=int, default=3)
     parser.add_argument("--cells", default="gp8,irb1600")
+    parser.add_argument("--grid", type=int, default=5)
+    parser.add_argument("--yaws", type=int, default=4)
+    parser.add_argument("--skip-scaling", action="store_true")
+    parser.add_argument("--skip-workspace", action="store_true")
     args = parser.parse_args()
     from lfd_demo import usecase
     from lfd_task_planner import mtdf
@@ -107,6 +193,19 @@ def main():
               f"{max(times):.3f} | {statistics.median(durs) if durs else float('nan'):.1f} |")
         for f in fails[:3]:
             print(f"|   failure: {f} |")
+    print("\n## The program (the use case, default settings)\n")
+    print("| robot | cycle time s | joint travel rad (arm, sum) | peak abs(joint 6) rad | peak acceleration rad/s^2 |")
+    print("|---|---:|---:|---:|---:|")
+    for cell in cells:
+        objects, origin = usecase.workcell()
+        task = mtdf.parse((REPO / "tests/data/usecase_task.mtdf.yaml").read_text(), set(objects))
+        fig = program_figures(planners[cell], task, objects, origin)
+        if fig:
+            print(f"| {cell} | {fig[0]:.2f} | {fig[1]:.2f} | {fig[2]:.2f} | {fig[3]:.2f} |")
+    if not args.skip_workspace:
+        workspace(planners, cells, args.grid, args.yaws)
+    if args.skip_scaling:
+        return
     print("\n## Scaling: n boxes each moved to a free spot (2n keyframes)\n")
     print("| robot | boxes | seeds | success | median s | max s | s per box |")
     print("|---|---:|---:|---:|---:|---:|---:|")

@@ -204,7 +204,7 @@ def test_geometry_distance_between_object_shapes():
 
 # ---------------------------------------------------------------------- self collision
 def test_self_collision_at_a_folded_configuration_unless_disabled(irb1600):
-    folded = np.array([0, 0, 2.6, 0, 0, 0, 0, 0], float)
+    folded = np.array([0, 0, 2.0, 0, 0, 0, 0, 0], float)      # the forearm down against the column
     c = CollisionChecker(irb1600, cell_disabled("irb1600"))
     assert not c.in_collision(HOME)
     assert c.in_collision(folded)

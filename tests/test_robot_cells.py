@@ -675,9 +675,14 @@ def _mesh_uris(model):
 
 
 @pytest.mark.parametrize("cell", CELL_NAMES)
-def test_primitive_cells_use_no_meshes(expanded, cell):
+def test_primitive_cells_use_no_support_package_meshes(expanded, cell):
+    """The default cells need no support package: the only meshes are the project's own
+    padded hulls (robots/<cell>/meshes/collision/*_hull.stl)."""
     _, model = expanded(cell, False)
-    assert _mesh_uris(model) == {}
+    for link, kinds in _mesh_uris(model).items():
+        for uri in kinds.get("visual", []) + kinds.get("collision", []):
+            assert uri.startswith(f"package://lfd_robots/{cell}/meshes/collision/") and uri.endswith("_hull.stl"), uri
+            assert (REPO_ROOT / "robots" / uri[len("package://lfd_robots/"):]).is_file(), uri
     for link in CELLS[cell].arm_links + ("gripper_base", "left_finger", "right_finger"):
         assert model.links[link].find("visual/geometry") is not None, link
         assert model.links[link].find("collision/geometry") is not None, link
@@ -756,6 +761,13 @@ def test_primitives_cover_support_collision_meshes(expanded, support, cell):
                 r, length = float(shape.get("radius")), float(shape.get("length"))
                 covered |= (np.hypot(local[:, 0], local[:, 1]) <= r + tol) & (np.abs(local[:, 2]) <= length / 2 + tol)
                 volume += math.pi * r * r * length
+            elif shape.tag == "mesh":                               # a convex hull: inside every face plane
+                hull = trimesh.load(str(REPO_ROOT / "robots" / shape.get("filename")[len("package://lfd_robots/"):]),
+                                    force="mesh")
+                assert hull.is_convex, shape.get("filename")
+                side = np.einsum("fk,nfk->nf", hull.face_normals, local[:, None, :] - hull.triangles[None, :, 0, :])
+                covered |= (side <= tol).all(axis=1)
+                volume += float(hull.volume)
             else:
                 raise AssertionError(f"{cell}/{link}: unexpected primitive {shape.tag}")
         assert covered.all(), f"{cell}/{link}: {int((~covered).sum())} mesh vertices outside its primitives"

@@ -7,8 +7,12 @@
   abb_irb1600_support (irb1600_6_12).
 
   Geometry: by default one primitive per link, sized from the bounding box of
-  the support package's collision mesh plus about 5 mm. use_meshes:=true swaps
-  in the support package's meshes (package://abb_irb1600_support/...).
+  the support package's collision mesh plus about 5 mm; link_1 and link_3 are
+  the convex hulls of their collision meshes padded by 5 mm (meshes/collision/
+  *_hull.stl, made by robots/common/scripts/padded_hull.py), because their
+  boxes collided with each other near the base where the real meshes are
+  12-88 mm apart. use_meshes:=true swaps in the support package's meshes
+  (package://abb_irb1600_support/...).
 -->
 <robot xmlns:xacro="http://ros.org/wiki/xacro">
   <xacro:include filename="$(find lfd_robots)/common/urdf/link_geometry.xacro"/>
@@ -32,8 +36,8 @@
         collision_mesh="${irb1600_mesh_dir}/irb1600/collision/link_1.stl"
         material_name="lfd_abb_orange" rgba="${lfd_rgba_abb_orange}">
       <primitive>
-        <origin xyz="0.025 0.015 0.39" rpy="0 0 0"/>
-        <geometry><box size="0.59 0.37 0.54"/></geometry>
+        <origin xyz="0 0 0" rpy="0 0 0"/>
+        <geometry><mesh filename="package://lfd_robots/irb1600/meshes/collision/link_1_hull.stl"/></geometry>
       </primitive>
     </xacro:lfd_arm_link>
 
@@ -53,8 +57,8 @@
         collision_mesh="${irb1600_mesh_dir}/irb1600/collision/link_3.stl"
         material_name="lfd_abb_orange" rgba="${lfd_rgba_abb_orange}">
       <primitive>
-        <origin xyz="0.07 0.02 -0.0125" rpy="0 0 0"/>
-        <geometry><box size="0.5 0.29 0.255"/></geometry>
+        <origin xyz="0 0 0" rpy="0 0 0"/>
+        <geometry><mesh filename="package://lfd_robots/irb1600/meshes/collision/link_3_hull.stl"/></geometry>
       </primitive>
     </xacro:lfd_arm_link>
 
