@@ -93,8 +93,18 @@ CAUSES = [   # (pattern in the planner's message, cause)
 
 
 def cause(message):
+    """The failure's cause as the planner names it, with what blocks (a collision pair with
+    the gripper and arm links grouped, a joint jump, out of reach) where it says so."""
     for pattern, name in CAUSES:
         if re.search(pattern, message):
+            detail = re.search(r"\(([a-z_0-9]+ - [a-z_0-9]+)[,)]| ([a-z_0-9]+ - [a-z_0-9]+)[ ,]", message)
+            if detail:
+                pair = detail.group(1) or detail.group(2)
+                return f"{name}: {pair}"
+            if "joint would jump" in message:
+                return f"{name}: a joint jump (singularity)"
+            if "out of reach" in message or "leaves the reachable" in message:
+                return f"{name}: out of reach"
             return name
     return "other: " + message[:60]
 

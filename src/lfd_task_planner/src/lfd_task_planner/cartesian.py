@@ -20,21 +20,29 @@ def interpolate_poses(t_start, t_end, step):
     return out
 
 
-def straight_line(arm, q_start, t_end, link, step=0.005, max_joint_step=0.15, accept=None):
+def straight_line(arm, q_start, t_end, link, step=0.005, max_joint_step=0.15, accept=None, report=None):
     """Joint path (K, dof) moving `link` straight from its pose at q_start to t_end, or
     None when a step has no IK answer near the previous one, jumps more than
-    max_joint_step (rad) on a joint, or `accept(q)` refuses a configuration."""
+    max_joint_step (rad) on a joint, or `accept(q)` refuses a configuration. With a dict
+    `report`, a failure leaves there why ("unreachable", "jump" or "refused"), the
+    configuration at fault ("q") and how far along the line it was ("distance", m)."""
     q_start = np.asarray(q_start, dtype=float)
     poses = interpolate_poses(arm.fk(q_start, link), t_end, step)
     path = [q_start]
+
+    def fail(why, q):
+        if report is not None:
+            report.update(why=why, q=q, distance=float(np.linalg.norm(t[:3, 3] - poses[0][:3, 3])))
+        return None
+
     for t in poses[1:]:
         sols = arm.ik(t, link=link, seed=path[-1])
         if not sols:
-            return None
+            return fail("unreachable", path[-1])
         q = sols[0]
         if np.abs(q - path[-1]).max() > max_joint_step:
-            return None
+            return fail("jump", q)
         if accept is not None and not accept(q):
-            return None
+            return fail("refused", q)
         path.append(q)
     return np.array(path)

@@ -385,8 +385,29 @@ class TaskPlanner:
         excess = np.maximum(0.0, np.abs(q - self.mid_range) - np.pi)
         return travel + self.cfg.winding_cost * float(excess.sum())
 
-    def _line(self, q, target, valid):
-        return straight_line(self.arm, q, target, self.tcp, self.cfg.cartesian_step, accept=valid)
+    def _line(self, q, target, valid, report=None):
+        return straight_line(self.arm, q, target, self.tcp, self.cfg.cartesian_step, accept=valid, report=report)
+
+    def _blocked(self, report, fingers, allowed=()):
+        """Why a straight motion failed, in words (what collides, or the kinematics)."""
+        why = report.get("why")
+        at = f"{1000 * report.get('distance', 0.0):.0f} mm along"
+        if why == "refused":
+            pairs = self.checker.contacts(self._state(report["q"], fingers), allowed=allowed)
+            return f"{', '.join(' - '.join(p) for p in pairs) or 'a collision'} {at}"
+        if why == "jump":
+            return f"a joint would jump {at} (a singularity or a change of arm configuration)"
+        if why == "unreachable":
+            return f"the line leaves the reachable workspace {at}"
+        return "no reason recorded"
+
+    def _no_ik_reason(self, target, seed, fingers, allowed=()):
+        """Why no valid IK solution exists for target: out of reach, or what collides."""
+        sols = self.arm.ik(target, link=self.tcp, seed=seed, all_solutions=True)
+        if not sols:
+            return "out of reach (no IK solution)"
+        pairs = self.checker.contacts(self._state(sols[0], fingers), allowed=allowed)
+        return f"every IK solution collides ({', '.join(' - '.join(p) for p in pairs) or 'collision'})"
 
     def _try_grasp(self, cand, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline, cancelled=None):
         gd, ck = self.gd, self.checker
@@ -408,15 +429,19 @@ class TaskPlanner:
         # 1. the pick: grasp configuration, straight approach, and (object in hand) lift
         grasp_sols = self._iks(t_grasp, q_cur, valid_open)
         if not grasp_sols:
-            raise _CandidateFailed(pick.index, "grasp", "no collision-free IK solution for the grasp pose")
-        stage = "approach"
+            raise _CandidateFailed(pick.index, "grasp", "no collision-free IK solution for the grasp pose: "
+                                   + self._no_ik_reason(t_grasp, q_cur, open_f, grip))
+        stage, report, blocked = "approach", {}, ""
         for q_grasp in grasp_sols:
-            approach = self._line(q_grasp, t_pre, valid_open)
+            approach = self._line(q_grasp, t_pre, valid_open, report)
             if approach is None:
+                blocked = self._blocked(report, open_f, grip)
                 continue
             ck.attach(obj.id, self.attach_link, link_to_obj, touch_links=self.gripper_links)
             try:
-                lift = self._line(q_grasp, t_lift, self._valid(closed_f, near_pick))
+                lift = self._line(q_grasp, t_lift, self._valid(closed_f, near_pick), report)
+                if lift is None:
+                    blocked = self._blocked(report, closed_f, near_pick)
             finally:
                 ck.detach(obj.id, t_obj)
             if lift is not None:
@@ -424,30 +449,37 @@ class TaskPlanner:
             stage = "lift"
         else:
             why = "no straight approach to the grasp" if stage == "approach" else "no straight lift after the grasp"
-            raise _CandidateFailed(pick.index, stage, why)
+            raise _CandidateFailed(pick.index, stage, f"{why}: {blocked}")
         # 2. the place with the same grasp (backward propagation): descent and retreat
         ck.attach(obj.id, self.attach_link, link_to_obj, touch_links=self.gripper_links)
         try:
             held = self._valid(closed_f, near_place)
             place_sols = self._iks(t_place_tcp, q_grasp, held)
-            descents = [(q, self._line(q, t_preplace, held)) for q in place_sols]
+            descents, report, blocked = [], {}, ""
+            for q in place_sols:
+                descents.append((q, self._line(q, t_preplace, held, report)))
+                if descents[-1][1] is None:
+                    blocked = self._blocked(report, closed_f, near_place)
+            no_place = "" if place_sols else self._no_ik_reason(t_place_tcp, q_grasp, closed_f, near_place)
         finally:
             ck.detach(obj.id, t_obj)
         if not place_sols:
-            raise _CandidateFailed(place.index, "place", "place pose unreachable or in collision with this grasp")
+            raise _CandidateFailed(place.index, "place", f"place pose unreachable with this grasp: {no_place}")
         ck.move_object(obj.id, t_place)
         try:
             valid_release = self._valid(open_f, grip)
             for q_place, descend in descents:
                 if descend is None:
                     continue
-                retreat = self._line(q_place, t_retreat, valid_release)
+                retreat = self._line(q_place, t_retreat, valid_release, report)
                 if retreat is not None:
                     break
+                blocked = self._blocked(report, open_f, grip)
             else:
                 stage = "descend" if all(d is None for _, d in descents) else "retreat"
-                raise _CandidateFailed(place.index, stage, "no straight descent to the place pose"
-                                       if stage == "descend" else "no straight retreat from the place pose")
+                why = "no straight descent to the place pose" if stage == "descend" else \
+                    "no straight retreat from the place pose"
+                raise _CandidateFailed(place.index, stage, f"{why}: {blocked}")
         finally:
             ck.move_object(obj.id, t_obj)
         # 4. free motions: to the pre-grasp (object in the world), transport (object in hand)
