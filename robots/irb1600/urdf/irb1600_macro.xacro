@@ -7,11 +7,11 @@
   abb_irb1600_support (irb1600_6_12).
 
   Geometry: by default one primitive per link, sized from the bounding box of
-  the support package's collision mesh plus about 5 mm; link_1 and link_3 are
-  the convex hulls of their collision meshes padded by 5 mm (meshes/collision/
-  *_hull.stl, made by robots/common/scripts/padded_hull.py), because their
-  boxes collided with each other near the base where the real meshes are
-  12-88 mm apart. use_meshes:=true swaps in the support package's meshes
+  the support package's collision mesh plus about 5 mm; base_link, link_1 and
+  link_3 are the convex hulls of their collision meshes padded by 5 mm (the
+  base's kept above its mounting plane; meshes/collision/*_hull.stl, made by
+  robots/common/scripts/padded_hull.py), because their boxes collided with the
+  forearm near the base where the real meshes are 12-88 mm apart. use_meshes:=true swaps in the support package's meshes
   (package://abb_irb1600_support/...).
 -->
 <robot xmlns:xacro="http://ros.org/wiki/xacro">
@@ -26,8 +26,8 @@
         collision_mesh="${irb1600_mesh_dir}/irb1600/collision/base_link.stl"
         material_name="lfd_abb_orange" rgba="${lfd_rgba_abb_orange}">
       <primitive>
-        <origin xyz="-0.0525 0 0.0875" rpy="0 0 0"/>
-        <geometry><box size="0.675 0.5 0.175"/></geometry>
+        <origin xyz="0 0 0" rpy="0 0 0"/>
+        <geometry><mesh filename="package://lfd_robots/irb1600/meshes/collision/base_link_hull.stl"/></geometry>
       </primitive>
     </xacro:lfd_arm_link>
 
