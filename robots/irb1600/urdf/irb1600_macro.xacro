@@ -62,7 +62,7 @@
       </primitive>
     </xacro:lfd_arm_link>
 
-    <!-- forearm: a body box, and around the joint_5 axis a cylinder holding the fork
+    <!-- forearm: the body (the mesh up to x = 0.259, as a padded hull), and around the joint_5 axis a cylinder holding the fork
          (every part of the fork lies within 56 mm of that axis), so the tool turns past
          it at any joint_5 angle; the visual is one box -->
     <link name="${prefix}link_4">
@@ -84,8 +84,8 @@
           <material name="lfd_abb_orange"><color rgba="${lfd_rgba_abb_orange}"/></material>
         </visual>
         <collision>
-          <origin xyz="0.1365 0 0" rpy="0 0 0"/>
-          <geometry><box size="0.255 0.134 0.122"/></geometry>
+          <origin xyz="0 0 0" rpy="0 0 0"/>
+          <geometry><mesh filename="package://lfd_robots/irb1600/meshes/collision/link_4_body_hull.stl"/></geometry>
         </collision>
         <collision>
           <origin xyz="0.3 0 0" rpy="${pi/2} 0 0"/>
