@@ -1,6 +1,8 @@
 """Independent check of a planned trajectory before anyone gets it: timing, joint limits,
 velocity limits, a dense collision replay (attach and detach events applied; no link moves
 more than 5 mm between checks) and where each placed object really ends up."""
+import weakref
+
 import numpy as np
 
 from .transforms import invert, rotation_angle_between
@@ -18,8 +20,19 @@ class Finding(str):
         return obj
 
 
+_RADII = weakref.WeakKeyDictionary()      # model -> {link: radius} (meshes are loaded once)
+
+
 def link_radii(model, links):
     """Radius around each link frame that bounds its collision geometry (for motion bounds)."""
+    cached = _RADII.setdefault(model, {})
+    missing = [link for link in links if link not in cached]
+    if missing:
+        cached.update(_link_radii(model, missing))
+    return {link: cached[link] for link in links}
+
+
+def _link_radii(model, links):
     out = {}
     for link in links:
         r = 0.0
