@@ -129,7 +129,24 @@ def program_figures(planner, task, objects, origin):
             float(np.abs(result.trajectory.accelerations[:, :6]).max()))
 
 
-def workspace(planners, cells, grid, yaws, budget=10.0):
+def mesh_planner(cell, support_dir):
+    """The cell's planner with the support package's own collision meshes (use_meshes:=true;
+    `support_dir` holds the ROS-Industrial support packages): the geometric truth a
+    failure is checked against."""
+    from lfd_demo import usecase
+    from lfd_task_planner import srdf
+    from lfd_task_planner.grasps import GraspData
+    from lfd_task_planner.kinematics import ArmKinematics
+    from lfd_task_planner.robot_model import RobotModel
+    from lfd_task_planner.task_planner import TaskPlanner
+    os.environ["ROS_PACKAGE_PATH"] = f"{support_dir}:{os.environ.get('ROS_PACKAGE_PATH', '')}"
+    xacro, srdf_path, grasp = usecase.cell_paths(cell)
+    model = RobotModel.from_file(xacro, use_meshes="true")
+    return TaskPlanner(model, ArmKinematics(model), GraspData.from_yaml(grasp.read_text()),
+                       srdf.parse(srdf_path.read_text()).disabled_collisions)
+
+
+def workspace(planners, cells, grid, yaws, budget=10.0, support_dir=None):
     from lfd_demo import usecase
     from lfd_task_planner import mtdf
     xs = np.linspace(0.30, 0.70, grid)
@@ -137,9 +154,12 @@ def workspace(planners, cells, grid, yaws, budget=10.0):
     angles = [2 * math.pi * k / yaws for k in range(yaws)]
     print(f"\n## Workspace: the use case with its stack spot on a {grid} x {grid} grid "
           f"(x {xs[0]:.2f}..{xs[-1]:.2f} m, y {ys[0]:.2f}..{ys[-1]:.2f} m) at {yaws} yaws\n")
-    print("| robot | tasks | success | median planning s | failures by cause |")
-    print("|---|---:|---:|---:|---|")
+    print("| robot | tasks | success | median planning s | failures by cause |"
+          + (" failures that the real meshes do not have |" if support_dir else ""))
+    print("|---|---:|---:|---:|---|" + ("---:|" if support_dir else ""))
     for cell in cells:
+        truth = mesh_planner(cell, support_dir) if support_dir else None
+        artefacts = 0
         objects, _ = usecase.workcell()
         task = mtdf.parse((REPO / "tests/data/usecase_task.mtdf.yaml").read_text(), set(objects))
         ok, times, causes, examples = 0, [], {}, {}
@@ -155,10 +175,16 @@ def workspace(planners, cells, grid, yaws, budget=10.0):
                         continue
                     c = cause(r.message)
                     causes[c] = causes.get(c, 0) + 1
+                    if truth is not None:
+                        objects, _ = usecase.workcell()
+                        if truth.plan(task, objects, stack_origin(task, x, y, yaw), {}, budget=budget).code == 1:
+                            artefacts += 1
+                            examples.setdefault("ARTEFACT " + c, f"({x:.2f}, {y:.2f}): {r.message[:120]}")
                     examples.setdefault(c, f"({x:.2f}, {y:.2f}, {math.degrees(yaw):.0f} deg): {r.message[:160]}")
         n = len(times)
         summary = ", ".join(f"{k} {v}" for k, v in sorted(causes.items(), key=lambda kv: -kv[1]))
-        print(f"| {cell} | {n} | {ok}/{n} | {statistics.median(times):.3f} | {summary or '-'} |")
+        print(f"| {cell} | {n} | {ok}/{n} | {statistics.median(times):.3f} | {summary or '-'} |"
+              + (f" {artefacts} |" if support_dir else ""))
         for c, ex in examples.items():
             print(f"|   e.g. {c} | | | | {ex} |")
         sys.stdout.flush()
@@ -174,6 +200,9 @@ def main():
     parser.add_argument("--yaws", type=int, default=4)
     parser.add_argument("--skip-scaling", action="store_true")
     parser.add_argument("--skip-workspace", action="store_true")
+    parser.add_argument("--check-meshes", default=None, metavar="DIR",
+                        help="re-plan each workspace failure with the support packages' meshes found in DIR "
+                             "(e.g. ../shared/ros-industrial) and count those that then succeed")
     args = parser.parse_args()
     from lfd_demo import usecase
     from lfd_task_planner import mtdf
@@ -213,7 +242,7 @@ def main():
         if fig:
             print(f"| {cell} | {fig[0]:.2f} | {fig[1]:.2f} | {fig[2]:.2f} | {fig[3]:.2f} |")
     if not args.skip_workspace:
-        workspace(planners, cells, args.grid, args.yaws)
+        workspace(planners, cells, args.grid, args.yaws, support_dir=args.check_meshes)
     if args.skip_scaling:
         return
     print("\n## Scaling: n boxes each moved to a free spot (2n keyframes)\n")

@@ -35,6 +35,7 @@ class PlannerConfig:
     require_support: bool = True           # a placed object must rest on something
     winding_cost: float = 10.0             # per rad a joint lies beyond half a turn from mid-range
     return_to_start: bool = False          # end the program where it started ('return' stage)
+    verification_retries: int = 2          # plans again when the dense replay finds a collision
 
 
 class PlanningFailure(Exception):
@@ -174,10 +175,15 @@ class TaskPlanner:
         `origin` is the task origin (4x4), `start` maps joint name -> position."""
         t0 = time.perf_counter()
         deadline = t0 + budget
-        try:
-            result = self._plan(task, objects, origin, start, deadline, feedback, cancelled)
-        except PlanningFailure as exc:
-            result = PlanResult(exc.code, str(exc), failed_keyframe=exc.keyframe)
+        for attempt in range(1 + self.cfg.verification_retries):
+            try:
+                result = self._plan(task, objects, origin, start, deadline, feedback, cancelled)
+            except PlanningFailure as exc:
+                result = PlanResult(exc.code, str(exc), failed_keyframe=exc.keyframe)
+            # a sampled free motion can graze an obstacle between its checked states, which
+            # only the dense replay sees: plan again (new samples) while the budget lasts
+            if result.code != ec.INVALID_MOTION_PLAN or time.perf_counter() > deadline:
+                break
         result.seconds = time.perf_counter() - t0
         return result
 
