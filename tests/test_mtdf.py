@@ -375,8 +375,8 @@ def test_messages_are_bounded():
     # a value in a message is cut, however it was built
     head, bomb = alias_bomb(levels=3, width=20)
     errs = refused_fast(head + doc(PICK + PLACE, extra=f"frame: {bomb}\n"))
-    assert errs[0].text == ("task (line 5): frame: [['lol', 'lol', 'lol', 'lol', 'lol', 'lol', 'lol', "
-                            "'lol', 'lo… is neither 'ros' nor 'unity'")
+    assert [e.text for e in errs[:3]] == [f"task (line {i + 1}): unknown top-level key 'b{i}'" for i in range(3)]
+    assert errs[3].text == "task (line 5): frame: [[['lol', 'lol', 'lol', 'lol', 'lol', 'l… is neither 'ros' nor 'unity'"
 
 
 @pytest.mark.parametrize("text", [None, 42, ["a"], b"\xff\xfe"])
@@ -406,3 +406,28 @@ def test_largest_documents_stay_fast():
         with pytest.raises(mtdf.MtdfError):
             mtdf.parse(text)
         assert time.perf_counter() - t0 < 0.5
+
+
+@pytest.mark.parametrize("text,accepted", [
+    (doc(PICK + PLACE.replace("0.2, 0.3", "0.2,\t0.3")), False),        # libyaml reads it, PyYAML does not
+    (doc(PICK + PLACE, extra="name: a\tb\n"), False),
+    (doc(PICK + PLACE, extra="name: x\t# c\n"), False),
+    (doc(PICK + PLACE) + "# a\tcomment\n", True),
+    (doc(PICK + PLACE, extra="name: 'a\tb'\n"), True),
+    (doc(PICK + PLACE, extra="description: |\n  x\ty\n"), True),
+    (doc(PICK + PLACE, descriptors="[a, b?c]"), False),                 # PyYAML ends a plain value at '?'
+    (doc(PICK + PLACE, descriptors="[a, 'b?c']"), True),
+    (doc(PICK + PLACE, extra="name: b?c\n"), True),                      # outside [...] and {...} it is text
+])
+def test_only_what_both_yaml_readers_read_alike_is_accepted(both_parsers, text, accepted):
+    try:
+        yaml.safe_load(text)
+        pure = True
+    except yaml.YAMLError:
+        pure = False
+    assert pure == accepted
+    if accepted:
+        mtdf.parse(text)
+    else:
+        errs = refused_fast(text)
+        assert len(errs) == 1 and errs[0].line > 0, errs

@@ -11,6 +11,7 @@ Scalars are resolved and constructed by PyYAML's SafeLoader rules (its resolver 
 SafeConstructor's scalar constructors), so an accepted document reads exactly as
 `yaml.safe_load` reads it. Every message is bounded, and values in it are shortened.
 """
+import bisect
 import math
 import re
 from dataclasses import dataclass, field
@@ -50,6 +51,7 @@ _SCALAR_TAGS = {_TAG + t for t in ("null", "bool", "int", "float", "binary", "ti
 _SURROGATE = re.compile(r"[\ud800-\udfff]")
 _NON_PRINTABLE = yaml.reader.Reader.NON_PRINTABLE          # what PyYAML's reader refuses
 _LINE_BREAK = re.compile("\r\n|[\r\n\x85\u2028\u2029]")   # YAML's line breaks, as PyYAML counts them
+_COMMENT = re.compile("(?:^|(?<=[ \t\r\n\x85\u2028\u2029]))#")
 _PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,39}\Z")
 
 
@@ -221,10 +223,10 @@ class _Seq(list):
 
 class _Frame:
     """An open collection while its events arrive."""
-    __slots__ = ("value", "lines", "is_map", "anchor", "size", "height", "key", "want_key", "first")
+    __slots__ = ("value", "lines", "is_map", "anchor", "size", "height", "key", "want_key", "first", "flow")
 
-    def __init__(self, value, is_map, anchor):
-        self.value, self.lines, self.is_map, self.anchor = value, value.lines, is_map, anchor
+    def __init__(self, value, is_map, anchor, flow):
+        self.value, self.lines, self.is_map, self.anchor, self.flow = value, value.lines, is_map, anchor, flow
         self.size, self.height, self.want_key = 1, 1, True     # height: levels of collections
         self.key = None
         self.first = {}                 # key -> (line, column) of its first occurrence (mappings)
@@ -297,9 +299,15 @@ def _read(text):
     MtdfError for what stops the reading."""
     soft = []                               # problems that do not stop the reading
     stack = []
+    spans = [] if "\t" in text else None    # quoted and block scalars, for _misplaced_tab
     loader = _LOADER(text)
     try:
-        return _build(loader, stack, soft), soft
+        result = _build(loader, stack, soft, spans)
+        tab = _misplaced_tab(text, spans) if spans is not None else None
+        if tab is not None:
+            line, column = _position(text, tab)
+            raise MtdfError([_yaml_problem(line, column, "found character '\\t' that cannot start any token")])
+        return result, soft
     except yaml.YAMLError as exc:
         problem = _syntax_problem(text, exc)
         if getattr(exc, "problem", None) == "found invalid Unicode character escape code":
@@ -309,12 +317,46 @@ def _read(text):
                                     f"U+D800..U+DFFF or a code beyond U+10FFFF, which UTF-8 cannot "
                                     f"encode)"), line=problem.line)
         raise MtdfError([problem]) from None
+    except MtdfError:
+        raise
     except ValueError as exc:               # PyYAML's own scanner on "\U00110000": chr() fails
         raise MtdfError([Problem(_clip(f"not valid YAML: {exc}"))]) from None
     except _Refusal as exc:
         raise MtdfError([exc.problem]) from None
     finally:
         loader.dispose()
+
+
+def _misplaced_tab(text, spans):
+    """Index of the first tab PyYAML's scanner refuses (it takes tabs only inside quoted
+    values, block scalars' content and comments; libyaml takes them between tokens and in
+    unquoted values too), or None. Linear but for the bisections."""
+    inside = []
+    for start, end, style in spans:
+        if style in "|>":                   # the content starts on the line after the header
+            m = _LINE_BREAK.search(text, start, end)
+            start = m.end() if m else end
+        inside.append((start, end))
+    starts = [a for a, _ in inside]
+
+    def quoted(p):
+        i = bisect.bisect_right(starts, p) - 1
+        return i >= 0 and p < inside[i][1]
+
+    breaks = comments = None
+    for m in re.finditer("\t", text):
+        p = m.start()
+        if quoted(p):
+            continue
+        if breaks is None:
+            breaks = [b.end() for b in _LINE_BREAK.finditer(text)]
+            comments = [c.start() for c in _COMMENT.finditer(text) if not quoted(c.start())]
+        i = bisect.bisect_right(breaks, p)
+        line_start = breaks[i - 1] if i else 0
+        j = bisect.bisect_left(comments, line_start)
+        if not (j < len(comments) and comments[j] < p):
+            return p
+    return None
 
 
 def _path(stack):
@@ -330,7 +372,7 @@ def _path(stack):
     return tuple(path)
 
 
-def _build(loader, stack, soft):
+def _build(loader, stack, soft, spans):
     resolver = yaml.resolver.Resolver()
     constructor = yaml.constructor.SafeConstructor()
     cache = {}                  # (text, implicit, tag) -> (value, tag) of short scalars
@@ -399,6 +441,13 @@ def _build(loader, stack, soft):
             anchor = event.anchor
             if anchor is not None and anchor in anchors:
                 refuse(mark, f"found duplicate anchor {_short(anchor)}")
+            if not event.style:
+                if "?" in text[1:] and stack and stack[-1].flow:
+                    # PyYAML ends a plain value at "?" inside [...] and {...}, libyaml does not
+                    refuse(mark, f"{_short(text)}: YAML readers disagree on a '?' inside an unquoted value "
+                                 f"in [...] or {{...}}; quote the value")
+            elif spans is not None:
+                spans.append((mark.index, event.end_mark.index, event.style))
             tag = event.tag
             short = len(text) <= 64
             hit = cache.get((text, event.implicit, tag)) if short else None
@@ -451,7 +500,7 @@ def _build(loader, stack, soft):
             value.lines = {} if is_map else []
             if anchor is not None:
                 anchors[anchor] = None
-            stack.append(_Frame(value, is_map, anchor))
+            stack.append(_Frame(value, is_map, anchor, bool(event.flow_style) or (bool(stack) and stack[-1].flow)))
         elif kind is MappingEndEvent or kind is SequenceEndEvent:
             frame = stack.pop()
             if frame.anchor is not None:
