@@ -11,7 +11,6 @@ Scalars are resolved and constructed by PyYAML's SafeLoader rules (its resolver 
 SafeConstructor's scalar constructors), so an accepted document reads exactly as
 `yaml.safe_load` reads it. Every message is bounded, and values in it are shortened.
 """
-import bisect
 import math
 import re
 from dataclasses import dataclass, field
@@ -51,7 +50,10 @@ _SCALAR_TAGS = {_TAG + t for t in ("null", "bool", "int", "float", "binary", "ti
 _SURROGATE = re.compile(r"[\ud800-\udfff]")
 _NON_PRINTABLE = yaml.reader.Reader.NON_PRINTABLE          # what PyYAML's reader refuses
 _LINE_BREAK = re.compile("\r\n|[\r\n\x85\u2028\u2029]")   # YAML's line breaks, as PyYAML counts them
-_COMMENT = re.compile("(?:^|(?<=[ \t\r\n\x85\u2028\u2029]))#")
+# from a line's start, characters that are neither a tab nor a comment's "#" (at the line's
+# start or after a blank), then a tab
+_TAB_BEFORE_COMMENT = re.compile("(?:\\A|(?<=[\r\n\x85\u2028\u2029]))"
+                                 "(?:[^\t# \r\n\x85\u2028\u2029]| (?!#)|(?<=[^ \t\r\n\x85\u2028\u2029])#)*\t")
 _PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,39}\Z")
 
 
@@ -269,11 +271,13 @@ def _syntax_problem(text, exc):
     problem = getattr(exc, "problem", None) or str(exc)
     if mark is None:
         return Problem(_clip(f"not valid YAML: {problem}"))
-    if _LOADER is not yaml.SafeLoader and mark.index <= _PURE_WORDING_CHARS:
+    head = text[:mark.index + 256]
+    if _LOADER is not yaml.SafeLoader and mark.index <= _PURE_WORDING_CHARS and \
+            head.count("[") + head.count("{") <= 2 * MAX_DEPTH:
         # PyYAML words its errors better ("expected ',' or '}', but got '<scalar>'" where
-        # libyaml says "did not find expected ',' or '}'"); it reads a short head in time,
-        # and stops where nesting would make its scanner slow (or the limits stop the reading)
-        loader = yaml.SafeLoader(text[:mark.index + 1024])
+        # libyaml says "did not find expected ',' or '}'"); it reads a short head in time
+        # unless deep flow nesting makes its scanner slow (its work per token grows with it)
+        loader = yaml.SafeLoader(head)
         depth = 0
         try:
             while depth <= MAX_DEPTH and not loader.check_event(StreamEndEvent):
@@ -328,35 +332,20 @@ def _read(text):
 
 
 def _misplaced_tab(text, spans):
-    """Index of the first tab PyYAML's scanner refuses (it takes tabs only inside quoted
-    values, block scalars' content and comments; libyaml takes them between tokens and in
-    unquoted values too), or None. Linear but for the bisections."""
-    inside = []
+    """Index of the first tab PyYAML's scanner refuses, or None: it takes tabs only inside
+    quoted values, block scalars' content and comments (libyaml takes them between tokens and
+    in unquoted values too). Quoted values and block content are masked, then one regular
+    expression finds a tab before any comment of its line: linear, in C."""
+    pieces, at = [], 0
     for start, end, style in spans:
         if style in "|>":                   # the content starts on the line after the header
             m = _LINE_BREAK.search(text, start, end)
             start = m.end() if m else end
-        inside.append((start, end))
-    starts = [a for a, _ in inside]
-
-    def quoted(p):
-        i = bisect.bisect_right(starts, p) - 1
-        return i >= 0 and p < inside[i][1]
-
-    breaks = comments = None
-    for m in re.finditer("\t", text):
-        p = m.start()
-        if quoted(p):
-            continue
-        if breaks is None:
-            breaks = [b.end() for b in _LINE_BREAK.finditer(text)]
-            comments = [c.start() for c in _COMMENT.finditer(text) if not quoted(c.start())]
-        i = bisect.bisect_right(breaks, p)
-        line_start = breaks[i - 1] if i else 0
-        j = bisect.bisect_left(comments, line_start)
-        if not (j < len(comments) and comments[j] < p):
-            return p
-    return None
+        pieces += [text[at:start], "x" * (end - start)]
+        at = end
+    pieces.append(text[at:])
+    m = _TAB_BEFORE_COMMENT.search("".join(pieces))
+    return m.end() - 1 if m else None
 
 
 def _path(stack):
@@ -379,7 +368,6 @@ def _build(loader, stack, soft, spans):
     anchors = {}                # name -> (value, nodes, height), or None while it is open
     nodes = 0
     root, root_line, documents = None, 0, 0
-    extra = [0]
 
     def refuse(mark, body):
         keyframe, name = _field(_path(stack))
