@@ -360,7 +360,8 @@ def m_rewrite(rng, text):
         m = rng.choice(words)
         w = m.group()
         new = rng.choice([f"'{w}'", f'"{w}"', f"!!str {w}", f"! {w}", f"!<tag:yaml.org,2002:str> {w}",
-                          f'"{w[0]}\\x{ord(w[1]):02x}{w[2:]}"' if len(w) > 1 else f"'{w}'", f"&w{rng.randint(0, 9)} {w}",
+                          f'"{w[0]}\\x{ord(w[1]):02x}{w[2:]}"' if len(w) > 1 else f"'{w}'",
+                          f"&w{rng.randint(0, 9)} {w}",
                           f"{w} #c", f"'{w} '", f"{w.upper()}", f'"{w}\\0"'])
         return text[:m.start()] + new + text[m.end():]
     if r < 0.7:
@@ -370,7 +371,8 @@ def m_rewrite(rng, text):
                                                         f'"{m.group(1)}":', f"'{m.group(1)}': ", f"? {m.group(1)} : "]),
                       text, count=rng.randint(1, 20))
     if r < 0.85:
-        return rng.choice(["--- ", "---\n", "--- # x\n", "%YAML 1.1\n--- "]) + text + rng.choice(["", "...\n", "\n...\n"])
+        return (rng.choice(["--- ", "---\n", "--- # x\n", "%YAML 1.1\n--- "]) + text
+                + rng.choice(["", "...\n", "\n...\n"]))
     if r < 0.93:                            # a block scalar or a folded multi-line value at the top level
         lines = [rng.choice(["text", "  more", "", "a\tb", "# not a comment", " x ", "\t", "key: v", "- item"])
                  for _ in range(rng.randint(0, 4))]

@@ -293,7 +293,8 @@ def test_long_object_id_and_too_many_nodes():
      "task (line 5): duplicate key 'keyframes' at line 5 (first at line 2)"),
     (doc(PICK + PLACE, extra="frame: ros\n") + "frame: unity\n",
      "task (line 6): duplicate key 'frame' at line 6 (first at line 2)"),
-    ("version: 1\nversion: 1\n" + doc(PICK + PLACE), "task (line 2): duplicate key 'version' at line 2 (first at line 1)"),
+    ("version: 1\nversion: 1\n" + doc(PICK + PLACE),
+     "task (line 2): duplicate key 'version' at line 2 (first at line 1)"),
     (doc(PICK.replace("}", ", type: place}") + PLACE),
      "keyframe 0 (line 3): duplicate key 'type' at line 3, column 38 (first at line 3, column 4)"),
     (doc(PICK + PLACE.replace("orientation:", "position: [1, 2, 3], orientation:")),
@@ -376,7 +377,8 @@ def test_messages_are_bounded():
     head, bomb = alias_bomb(levels=3, width=20)
     errs = refused_fast(head + doc(PICK + PLACE, extra=f"frame: {bomb}\n"))
     assert [e.text for e in errs[:3]] == [f"task (line {i + 1}): unknown top-level key 'b{i}'" for i in range(3)]
-    assert errs[3].text == "task (line 5): frame: [[['lol', 'lol', 'lol', 'lol', 'lol', 'l… is neither 'ros' nor 'unity'"
+    assert errs[3].text == ("task (line 5): frame: [[['lol', 'lol', 'lol', 'lol', 'lol', 'l… is neither "
+                            "'ros' nor 'unity'")
 
 
 @pytest.mark.parametrize("text", [None, 42, ["a"], b"\xff\xfe"])

@@ -75,8 +75,8 @@ def _tasks(draw):
                     todo.append(c[k])
         c, k = slots[draw(st.integers(0, len(slots) - 1))]
         c[k] = draw(_values)
-    return yaml.safe_dump(data, sort_keys=draw(st.booleans()), default_flow_style=draw(st.sampled_from([None, True, False])),
-                          allow_unicode=draw(st.booleans()))
+    return yaml.safe_dump(data, sort_keys=draw(st.booleans()), allow_unicode=draw(st.booleans()),
+                          default_flow_style=draw(st.sampled_from([None, True, False])))
 
 
 @settings(max_examples=200, **SETTINGS)

@@ -42,7 +42,7 @@ ERROR_STR_PROBLEMS = 5            # problems in str(MtdfError), then "and N more
 # PyYAML's own parser is ~20x slower than libyaml's; it is used only without libyaml and,
 # for the familiar wording of a syntax error, on the first few KiB of a document.
 _LOADER = yaml.CSafeLoader if getattr(yaml, "__with_libyaml__", False) else yaml.SafeLoader
-_PURE_WORDING_CHARS = 4096
+_PURE_WORDING_CHARS = 2048
 
 _TAG = "tag:yaml.org,2002:"
 _STR_TAG, _SEQ_TAG, _MAP_TAG, _MERGE_TAG = _TAG + "str", _TAG + "seq", _TAG + "map", _TAG + "merge"
