@@ -69,7 +69,6 @@ import argparse
 import logging
 import math
 import select
-import signal
 import sys
 import threading
 import time
@@ -80,7 +79,7 @@ import numpy as np
 
 from . import simple_message as sm
 from .connection import Connection, ConnectionClosed
-from .sim_server import SimServer
+from .sim_server import SimServer, float_list
 
 log = logging.getLogger("lfd_robot_control.abb_controller")
 
@@ -380,10 +379,6 @@ class AbbController(SimServer):
             self._stop.wait(self.state_period)
 
 
-def _floats(text):
-    return [float(v) for v in text.split(",")] if text.strip() else None
-
-
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(prog="python -m lfd_robot_control.abb_controller",
                                  description="Simulated ABB IRC5 running abb_driver's RAPID server.")
@@ -404,23 +399,15 @@ def parse_args(argv=None):
 def main(argv=None):
     args = parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
-    speed = _floats(args.max_speed) or [3.0]
+    speed = float_list(args.max_speed) or [3.0]
     try:
         ctl = AbbController(args.joints, args.host, args.motion_port, args.state_port,
-                            _floats(args.initial), args.max_points,
+                            float_list(args.initial), args.max_points,
                             speed[0] if len(speed) == 1 else speed, args.state_period)
-        ctl.start()
-    except (OSError, ValueError) as exc:
+    except ValueError as exc:
         print(f"abb_controller: {exc}", file=sys.stderr)
         return 2
-    print(f"listening motion={ctl.motion_port} state={ctl.state_port}", flush=True)
-    done = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: done.set())
-    while not done.wait(0.5):
-        pass
-    ctl.close()
-    return 0
+    return ctl.serve_until_signalled()
 
 
 if __name__ == "__main__":

@@ -135,7 +135,6 @@ import collections
 import logging
 import math
 import select
-import signal
 import socket
 import struct
 import sys
@@ -148,7 +147,7 @@ import numpy as np
 from . import motoman_message as mm
 from . import simple_message as sm
 from .connection import Connection, ConnectionClosed
-from .sim_server import SimServer
+from .sim_server import SimServer, float_list
 
 log = logging.getLogger("lfd_robot_control.motoros_controller")
 
@@ -1212,10 +1211,6 @@ class MotorosController(SimServer):
                     self._state.remove(conn)
 
 
-def _floats(text):
-    return [float(v) for v in text.split(",")] if text.strip() else None
-
-
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(prog="python -m lfd_robot_control.motoros_controller",
                                  description="Simulated Yaskawa controller running MotoROS 1.9.12.")
@@ -1241,22 +1236,10 @@ def main(argv=None):
     args = parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     ctl = MotorosController(args.joints, args.groups, args.host, args.motion_port, args.state_port,
-                            args.io_port, args.byte_order, _floats(args.initial), args.pulses_per_rad,
+                            args.io_port, args.byte_order, float_list(args.initial), args.pulses_per_rad,
                             args.max_speed, args.interpolation_period, args.queue_size,
                             args.state_period, args.servo_on_delay)
-    done = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):            # before the ports are announced
-        signal.signal(sig, lambda *_: done.set())
-    try:
-        ctl.start()
-    except OSError as exc:
-        print(f"cannot listen on {args.host}: {exc}", file=sys.stderr)
-        return 2
-    print(f"listening motion={ctl.motion_port} state={ctl.state_port} io={ctl.io_port}", flush=True)
-    while not done.wait(0.5):
-        pass
-    ctl.close()
-    return 0
+    return ctl.serve_until_signalled()
 
 
 if __name__ == "__main__":

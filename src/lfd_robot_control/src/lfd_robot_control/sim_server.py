@@ -1,7 +1,9 @@
 """What every simulated controller shares: a listening socket per port kind (bound to the
 given host, 127.0.0.1 by default; port 0 = any free port, read back), its threads, and a
 close() that stops listening at once, closes the open connections and joins the threads."""
+import signal
 import socket
+import sys
 import threading
 
 from .connection import listen
@@ -62,3 +64,26 @@ class SimServer:
 
     def __exit__(self, *exc):
         self.close()
+
+    def serve_until_signalled(self):
+        """The command-line life: signal handlers first (so an early SIGTERM is not fatal),
+        listen, announce `listening motion=P state=P ...` on stdout, run until SIGINT or
+        SIGTERM, close. Exit status 0, or 2 when a port cannot be bound."""
+        done = threading.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: done.set())
+        try:
+            self.start()
+        except OSError as exc:
+            print(f"cannot listen on {self.host}: {exc}", file=sys.stderr)
+            return 2
+        print("listening " + " ".join(f"{kind}={port}" for kind, port in self.ports.items()), flush=True)
+        while not done.wait(0.5):
+            pass
+        self.close()
+        return 0
+
+
+def float_list(text):
+    """'0.1,0.2' -> [0.1, 0.2]; '' -> None (command-line joint lists)."""
+    return [float(v) for v in text.split(",")] if text.strip() else None

@@ -28,7 +28,6 @@ import json
 import logging
 import math
 import select
-import signal
 import sys
 import threading
 import time
@@ -37,7 +36,7 @@ import numpy as np
 
 from . import simple_message as sm
 from .connection import Connection, ConnectionClosed
-from .sim_server import SimServer
+from .sim_server import SimServer, float_list
 
 log = logging.getLogger("lfd_robot_control.sm_controller")
 
@@ -344,23 +343,11 @@ def parse_args(argv=None):
 def main(argv=None):
     args = parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
-    initial = [float(v) for v in args.initial.split(",")] if args.initial.strip() else None
+    initial = float_list(args.initial)
     ctl = SimController(args.joints, args.host, args.motion_port, args.state_port, args.byte_order,
                         args.float_width, args.rate, args.feedback, args.buffer, initial,
                         args.max_speed, args.record, header_only=args.header_only)
-    try:
-        ctl.start()
-    except OSError as exc:
-        print(f"cannot listen on {args.host}: {exc}", file=sys.stderr)
-        return 2
-    done = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):        # before the ports are announced
-        signal.signal(sig, lambda *_: done.set())
-    print(f"listening motion={ctl.motion_port} state={ctl.state_port}", flush=True)
-    while not done.wait(0.5):
-        pass
-    ctl.close()
-    return 0
+    return ctl.serve_until_signalled()
 
 
 if __name__ == "__main__":
