@@ -39,6 +39,10 @@ ARMS = {
     "lrmate": ("fanuc_lrmate200ic_support/urdf/lrmate200ic.xacro", "fanuc_lrmate200ic_support/urdf/lrmate200ic.xacro",
                "ros_industrial", "plans"),
 }
+# the joint convention each cell's controller.yaml states (1-based, as written there): the
+# Fanuc J2/J3 linkage (fanuc_driver J23_factor 1), the IRB 2400's (abb_driver J23_coupled)
+COUPLINGS = {"gp8": [], "irb1600": [], "irb2400": [{"axis": 3, "from": 2, "factor": 1.0}], "kr6": [],
+             "lrmate": [{"axis": 3, "from": 2, "factor": -1.0}]}
 BY_COMMAND = "irb2400"          # made with the real rosrun command; the others through main()
 MAX_SECONDS = 20.0              # per cell here (warm: 2-4 s; bench/cell_bench.py measures)
 
@@ -167,7 +171,10 @@ def test_cell_folder(cells, name):
     s = srdf.parse(files.srdf.read_text())
     assert s.name == f"{name}_cell" and [g.name for g in s.groups] == ["manipulator", "gripper"]
     assert s.group_state("home", "manipulator") is not None
-    assert yaml.safe_load(files.controller.read_text())["controller_protocol"] == ARMS[name][2]
+    controller = yaml.safe_load(files.controller.read_text())
+    assert controller["controller_protocol"] == ARMS[name][2]
+    assert controller["joint_convention"]["couplings"] == COUPLINGS[name]
+    assert controller["joint_convention"]["source"] and "joint convention from " in printed
     names = yaml.safe_load(files.joint_names.read_text())["controller_joint_names"]
     assert names == robot.model.chain("base_link", "tool0").joint_names
     grasp = yaml.safe_load(files.grasp_data.read_text())

@@ -169,7 +169,8 @@ class JointConvention:
         if self.is_identity:
             if self.source == IDENTITY_SOURCE:
                 return "identity: controller axes = URDF joints"
-            return f"identity: controller axes = URDF joints ({self.source})"
+            why = self.source[len("identity"):].lstrip(" :") if self.source.startswith("identity") else self.source
+            return f"identity: controller axes = URDF joints ({why})"
         return f"{'; '.join(self.formulas())} ({self.source})"
 
     # ----------------------------------------------------------------------- YAML
