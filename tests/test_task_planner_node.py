@@ -53,7 +53,7 @@ def origin_msg(position=(0.309, 0.534, -0.001)):
 
 
 @pytest.mark.parametrize("cell", usecase.CELLS)
-def test_use_case_through_the_service(cell_nodes, cell):
+def test_use_case_through_the_service(cell_nodes, cell, descriptions):
     from lfd_msgs.msg import MoveItErrorCodes
 
     _, plan, _ = cell_nodes(cell)
@@ -68,6 +68,13 @@ def test_use_case_through_the_service(cell_nodes, cell):
     assert {s.keyframe_index for s in res.segments} == set(range(8))
     assert res.segments[-1].last_point == len(traj.points) - 1
     assert res.failed_keyframe == -1 and 0 < res.planning_seconds < 30
+    # no control server in the namespace: the plan starts at the SRDF's home, and says so
+    assert (f"from the cell's default start (the SRDF's home): no /{cell}/joint_states received"
+            in res.message), res.message
+    from lfd_task_planner import cell as cell_mod
+    urdf, srdf, _ = descriptions[cell]
+    home = cell_mod.default_start(cell_mod.load_robot(urdf, srdf))
+    assert all(abs(v - home[j]) < 1e-9 for j, v in zip(traj.joint_names, traj.points[0].positions))
 
 
 def test_bad_requests_answer_with_keyframe_and_node_keeps_serving(cell_nodes, shared_dir):
