@@ -370,12 +370,28 @@ def start_controller(mp, sp, record):
     return proc
 
 
-def test_controller_killed_mid_trajectory_then_restarted(control_server, tmp_path):
+def diagnostics_of(rospy_client, ns):
+    """(subscriber, deque of this control server's DiagnosticStatus messages)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    diags = deque(maxlen=50)
+    sub = rospy_client.Subscriber("/diagnostics", DiagnosticArray,
+                                  lambda m: diags.extend(s for s in m.status if s.name.startswith(f"{ns}/")))
+    return sub, diags
+
+
+def diag_value(d, key):
+    return dict((v.key, v.value) for v in d.values).get(key)
+
+
+def test_controller_killed_mid_trajectory_then_restarted(control_server, rospy_client, tmp_path):
+    """robot_status says what the controller says (unknown while it is gone); the client's own
+    faults (connection down, the trajectory it cut) are in /diagnostics."""
     from lfd_msgs.msg import ServiceReturnCode as Code
 
     mp, sp = free_port(), free_port()
     rec1, rec2 = tmp_path / "first.jsonl", tmp_path / "second.jsonl"
     procs = [start_controller(mp, sp, rec1)]
+    sub, diags = diagnostics_of(rospy_client, "/rc_kill")
     try:
         r = control_server("/rc_kill", "_backend:=simple_message", f"_motion_port:={mp}", f"_state_port:={sp}",
                            "_reconnect_max_delay:=0.5", "_rate:=100")
@@ -386,10 +402,10 @@ def test_controller_killed_mid_trajectory_then_restarted(control_server, tmp_pat
         os.killpg(procs[0].pid, signal.SIGKILL)                              # the controller dies
         procs[0].wait(5)
         t_kill = time.monotonic()
-        assert wait_for(lambda: r.last_status()[2] == 1, 1.0)                 # in_error
+        assert wait_for(lambda: r.last_status()[1:3] == (-1, -1), 1.0)        # the controller's state: unknown
         assert time.monotonic() - t_kill < 1.0
-        st = r.last_status()
-        assert st[1] == 0 and st[3] == -1001                                  # motion impossible, error code
+        assert wait_for(lambda: diags and diags[-1].level == 2 and diag_value(diags[-1], "error_code") == "-1001"
+                        and "not connected" in diags[-1].message, 3.0)
         assert r.wait_log("trajectory aborted (the motion connection dropped)")
         sent = read_record(rec1)
         assert 5 < len(sent) < 61 and [x["sequence"] for x in sent] == list(range(len(sent)))
@@ -400,20 +416,22 @@ def test_controller_killed_mid_trajectory_then_restarted(control_server, tmp_pat
         t_up = time.monotonic()
         assert wait_for(lambda: r.last_status()[1] == 1, 3.0)                 # motion possible again
         assert time.monotonic() - t_up < 1.5                                  # back-off capped at 0.5 s
-        st = r.last_status()
-        assert st[2] == 1 and st[3] == -1002          # the cut trajectory stays reported until the next one
+        assert r.last_status()[2:4] == (0, 0)         # the controller reports no error ...
+        # ... the cut trajectory stays in /diagnostics until the next one
+        assert wait_for(lambda: diags and diag_value(diags[-1], "error_code") == "-1002", 3.0)
         time.sleep(0.5)
         assert read_record(rec2) == []                                        # no stale points
         here = r.position()
         assert np.allclose(here[:6], 0.0)                                     # the restarted controller
         t, pos = ramp(here, -0.1, 0.4, 9)
         assert r.send(JOINTS, t, pos) == Code.SUCCESS
-        assert wait_for(lambda: r.last_status()[2:4] == (0, 0), 1.0)          # accepted: the error clears
+        assert wait_for(lambda: diags and diags[-1].level == 0, 3.0)          # accepted: the fault clears
         assert wait_for(lambda: np.allclose(r.position(), pos[-1], atol=1e-6), 3.0)
         got = read_record(rec2)
         assert [x["sequence"] for x in got] == list(range(9))
         assert np.allclose([x["joints"] for x in got], pos[:, :6], atol=1e-6)
     finally:
+        sub.unregister()
         for p in procs:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)
@@ -456,8 +474,9 @@ def test_vendor_protocol_nodes_end_to_end(control_server, rosrun, rospy_client, 
         if protocol == "motoros":
             assert r.send(JOINTS, t, pos) == Code.FAILURE                    # servos off, no trajectory mode
             assert r.wait_log("not ready for motion")
-            assert wait_for(lambda: r.last_status()[2:4] == (1, 5006), 2.0)
-            assert wait_for(lambda: any(d.level == 2 and "robot_enable" in d.message for d in diags), 3.0)
+            assert r.last_status()[2:4] == (0, 0)                            # no alarm at the controller
+            assert wait_for(lambda: any(d.level == 2 and "robot_enable" in d.message
+                                        and diag_value(d, "error_code") == "5006" for d in diags), 3.0)
             out = subprocess.run(["rosservice", "call", f"{ns}/robot_enable"], capture_output=True, text=True,
                                  timeout=30, env=os.environ)
             assert "success: True" in out.stdout and "START_TRAJ_MODE" in out.stdout, out.stdout + out.stderr

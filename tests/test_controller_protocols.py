@@ -53,6 +53,12 @@ def wave(start, amplitude, seconds, n, periods=3):
     return t, pos
 
 
+def fault_code(b):
+    """The client's own error code of its last refusal or abort (None: none)."""
+    f = b.fault()
+    return None if f is None else f[0]
+
+
 def run(server, joints, t, pos, velocities=None):
     vel = [[] for _ in t] if velocities is None else [list(v) for v in velocities]
     return server.execute(joints.names, [list(p) for p in pos], vel, list(t))
@@ -100,15 +106,15 @@ def test_a_refused_point_aborts_latches_the_error_and_the_next_trajectory_clears
     b, server = connect(closing, SimpleMessageBackend, joints, ctl)
     t, pos = ramp(b.state().positions, 0.2, 1.0, 21)
     assert run(server, joints, t, pos).ok
-    assert wait_for(lambda: b.state().status.in_error == 1, 2.0)
-    st = b.state().status
-    assert st.error_code == ERROR_REFUSED and "FAILURE to point 5" in b.fault()[1]
+    assert wait_for(lambda: fault_code(b) == ERROR_REFUSED, 2.0)
+    assert "FAILURE to point 5" in b.fault()[1]
+    assert b.state().status.in_error == 0                         # robot_status: the controller's own view
     time.sleep(0.3)
     seqs = [r["sequence"] for r in ctl.received]
     assert seqs == [0, 1, 2, 3, 4, 5, sm.STOP_TRAJECTORY]        # the rest not sent, then STOP
     assert not ctl.motion.moving() and not b.busy()
     assert "trajectory aborted (the controller answered FAILURE to point 5)" in caplog.text
-    assert b.state().status.in_error == 1                         # still latched
+    assert fault_code(b) == ERROR_REFUSED                         # kept for /diagnostics
     ctl.refuse = {0}                                              # a refused first point: start() fails
     t, pos = ramp(b.state().positions, 0.1, 0.5, 6)
     res = run(server, joints, t, pos)
@@ -129,7 +135,7 @@ def test_a_controller_that_never_answers_is_named_not_waited_for_forever(closing
     res = run(server, joints, t, pos)
     assert not res.ok and "no reply from the controller to point 0" in res.message
     assert time.monotonic() - t0 < 2.0
-    assert b.state().status.in_error == 1 and b.state().status.error_code == ERROR_NO_REPLY
+    assert fault_code(b) == ERROR_NO_REPLY and b.state().status.in_error == 0
 
 
 def test_stop_does_not_wait_for_a_trajectory_the_controller_has_not_taken(closing, joints):
@@ -320,16 +326,16 @@ def test_abb_controller_killed_mid_trajectory_then_restarted(closing, joints, ca
     assert run(server, joints, t, pos).ok
     time.sleep(0.3)
     ctl.close()
-    assert wait_for(lambda: b.state().status.error_code == ERROR_NOT_CONNECTED, 2.0)
-    assert b.state().status.in_error == 1 and not run(server, joints, t, pos).ok
+    assert wait_for(lambda: fault_code(b) == ERROR_NOT_CONNECTED, 2.0)
+    assert b.state().status.in_error == sm.TRI_UNKNOWN and not run(server, joints, t, pos).ok
     ctl2 = abb(closing, **ports)
     assert wait_for(lambda: b.ready()[0], 3.0)
-    assert b.state().status.error_code == ERROR_CONNECTION_LOST          # the cut trajectory is reported
+    assert fault_code(b) == ERROR_CONNECTION_LOST                        # the cut trajectory is reported
     time.sleep(0.2)
     assert ctl2.received == []                                           # nothing stale
     t, pos = ramp(b.state().positions, 0.1, 0.3, 4)
     assert run(server, joints, t, pos).ok
-    assert wait_for(lambda: not b.busy(), 3.0) and b.state().status.in_error == 0
+    assert wait_for(lambda: not b.busy(), 3.0) and b.state().status.in_error == 0 and b.fault() is None
     assert [r["sequence"] for r in ctl2.received] == [-1, 1, 2, -3]
 
 
@@ -370,14 +376,14 @@ def test_motoros_refuses_until_enabled_then_streams_with_busy_retries(closing, j
     res = run(server, joints, t, pos, vel)
     assert not res.ok and "not ready for motion" in res.message and "robot_enable" in res.message
     assert "5006" in res.message                                              # servo off
-    assert b.state().status.in_error == 1 and b.state().status.error_code == 5006
+    assert fault_code(b) == 5006 and b.state().status.in_error == 0          # no alarm at the controller
     assert points(ctl) == []                                                  # nothing sent after the check
     ok, msg = b.enable()
     assert ok, msg
     t_call = time.monotonic()
     res = run(server, joints, t, pos, vel)
     assert res.ok, res.message
-    assert b.state().status.in_error == 0
+    assert b.fault() is None
     assert commands(ctl)[-2:] == ["START_TRAJ_MODE", "CHECK_MOTION_READY"]
     assert wait_for(lambda: not b.busy(), 5.0)
     assert time.monotonic() - t_call > 1.9
@@ -400,12 +406,22 @@ def test_motoros_derives_velocities_and_names_a_refused_start_point(closing, joi
     assert wait_for(lambda: not b.busy(), 3.0)
     v = [r["velocities"][0] for r in points(ctl) if r["reply"] == (0, 0)]
     assert v[0] == 0.0 and v[-1] == 0.0 and np.allclose(v[1:-1], 0.2, atol=1e-5)
-    t, pos = ramp(b.state().positions, 0.1, 0.5, 6)
-    pos[:, 0] += 0.005                                   # within the server's start tolerance, not MotoROS's
+    # 0.005 rad off: within the server's start tolerance, far beyond MotoROS's 30 pulses. The
+    # start point (sequence 0) is where the robot stands, the first point follows in the
+    # approach time (0.005 rad at 0.1 x the velocity limit), never "at once"
+    here = b.state().positions
+    t, pos = ramp(here, 0.1, 0.5, 6)
+    pos[:, 0] += 0.005
+    n_before = len(points(ctl))
     res = run(server, joints, t, pos)
-    assert not res.ok and "refused the start point" in res.message and "3011" in res.message
-    st = b.state().status
-    assert (st.in_error, st.error_code) == (1, 3011) and "3011" in b.fault()[1]
+    assert res.ok and "approached" in res.message, res.message
+    assert wait_for(lambda: not b.busy(), 3.0)
+    sent = [r for r in points(ctl)[n_before:] if r["reply"] == (0, 0)]
+    assert np.allclose(sent[0]["positions"][:6], here[:6], atol=1e-6) and sent[0]["time"] == 0.0
+    approach = 0.005 / (0.1 * joints.vmax[0])
+    assert np.allclose(sent[1]["positions"][:6], pos[0, :6], atol=1e-6)
+    assert sent[1]["time"] >= approach - 1e-3
+    assert b.fault() is None and np.allclose(ctl.snapshot()[0], pos[-1, :6], atol=1e-5)
 
 
 def test_motoros_busy_forever_aborts_and_stops(closing, joints, caplog):
@@ -416,14 +432,14 @@ def test_motoros_busy_forever_aborts_and_stops(closing, joints, caplog):
     t, pos = ramp(b.state().positions, 0.3, 2.0, 21)
     ctl.freeze(True)
     assert run(server, joints, t, pos).ok
-    assert wait_for(lambda: b.state().status.error_code == ERROR_BUSY_TIMEOUT, 3.0)
+    assert wait_for(lambda: fault_code(b) == ERROR_BUSY_TIMEOUT, 3.0)
     accepted = [r["sequence"] for r in points(ctl) if r["reply"] == (0, 0)]
     assert accepted == list(range(len(accepted))) and len(accepted) < 21    # the rest was not sent
     assert wait_for(lambda: commands(ctl)[-1] == "STOP_MOTION", 1.0)              # then the robot is stopped
     assert "stayed BUSY" in b.fault()[1] and "trajectory aborted" in caplog.text
     ctl.freeze(False)
     t, pos = ramp(b.state().positions, 0.1, 0.3, 4)
-    assert run(server, joints, t, pos).ok and b.state().status.in_error == 0
+    assert run(server, joints, t, pos).ok and b.fault() is None
 
 
 def test_motoros_alarm_mid_trajectory_and_recovery(closing, joints):
@@ -442,11 +458,11 @@ def test_motoros_alarm_mid_trajectory_and_recovery(closing, joints):
     assert not res.ok and "5001" in res.message                               # NOT_READY ALARM
     ok, msg = b.enable()                                                      # START_TRAJ_MODE resets it
     assert ok, msg
-    time.sleep(0.1)                                          # the alarm is gone; the refusal stays latched
-    assert (b.state().status.in_error, b.state().status.error_code) == (1, 5001)
+    assert wait_for(lambda: b.state().status.in_error == 0, 1.0)             # the alarm is gone ...
+    assert fault_code(b) == 5001                                              # ... the refusal is kept
     res = run(server, joints, t, pos)
     assert res.ok, res.message
-    assert wait_for(lambda: not b.busy(), 3.0) and b.state().status.in_error == 0
+    assert wait_for(lambda: not b.busy(), 3.0) and b.state().status.in_error == 0 and b.fault() is None
 
 
 def test_motoros_stop_motion_confirmed_at_once_trajectory_mode_stays(closing, joints):
@@ -478,10 +494,10 @@ def test_motoros_controller_killed_mid_trajectory_then_restarted(closing, joints
     assert run(server, joints, t, pos).ok
     time.sleep(0.4)
     ctl.close()
-    assert wait_for(lambda: b.state().status.error_code == ERROR_NOT_CONNECTED, 2.0)
+    assert wait_for(lambda: fault_code(b) == ERROR_NOT_CONNECTED, 2.0)
     ctl2 = motoros(closing, **ports)
     assert wait_for(lambda: b.ready()[0], 3.0)
-    assert b.state().status.error_code == ERROR_CONNECTION_LOST
+    assert fault_code(b) == ERROR_CONNECTION_LOST
     time.sleep(0.2)
     assert points(ctl2) == []                                                 # nothing stale
     t, pos = ramp(b.state().positions, 0.1, 0.3, 4)

@@ -14,17 +14,31 @@ What abb_driver sends and the RAPID modules accept:
   SUCCESS (12-byte frame), which counts as the reply;
 - the state server sends JOINT_POSITION (sequence 0) and STATUS at about 10 Hz and never
   reads: nothing is ever sent on that connection;
-- with `j23_coupled` (abb_driver's J23_coupled, for arms with a parallel linkage): joint 3
-  is sent as joint3 + joint2 and read back as joint3 - joint2 (radians, positions only).
+- with `j23_coupled` (abb_driver's J23_coupled, for arms with a parallel linkage such as the
+  IRB 2400): joint 3 is sent as joint3 + joint2 and read back as joint3 - joint2 (radians,
+  positions only; abb_driver's J2/J3 correction in its robot_state joint handler and its
+  downloader, ros-industrial/abb_driver src/); the cell's joint convention (controller.yaml) says the same thing
+  and is the usual way to set it;
+- the first point: ROS_motion.mod skips it when every axis is within 0.1 degree of the
+  robot's position, otherwise it is a MoveAbsJ in the point's duration. So a first point
+  beyond 0.09 degree is approached in a bounded time (the server's approach speed), never
+  with `\\T` of a few ms;
+- consecutive downloads: each goes out only after the previous one reached its end (the
+  robot within 0.09 degree of its last point, standing, no e-stop or ExecutionError): after
+  an e-stop or a motion error the path is cleared, and RAPID would move from wherever the
+  robot stands straight to the next download's first point.
 Wire units are ROS units (rad, m); RAPID converts to degrees and millimetres itself.
 """
 import math
+
+from lfd_task_planner.joint_convention import j23_coupling
 
 from . import waypoints
 from .backend import BackendError
 from .sm_download import DownloadBackend, DownloadStream
 
 RAPID_MAX_TRAJ_LENGTH = 100
+RAPID_SKIP_TOLERANCE = math.radians(0.1)     # ROS_motion.mod: first point skipped within 0.1 deg
 LONG_TRAJECTORY_POLICIES = ("split", "refuse")
 
 
@@ -33,6 +47,9 @@ class AbbBackend(DownloadBackend):
     title = "ABB IRC5 RAPID server (abb_driver)"
     default_ports = {"motion": 11000, "state": 11002}
     download_velocity = 0.0
+    # below RAPID's own 0.1 deg, so a first point taken as "already there" is skipped by RAPID
+    start_point_tolerance = 0.9 * RAPID_SKIP_TOLERANCE
+    part_end_tolerance = 0.9 * RAPID_SKIP_TOLERANCE
 
     def __init__(self, joints, max_points=RAPID_MAX_TRAJ_LENGTH, path_tolerance=1e-3,
                  long_trajectories="split", j23_coupled=False, **kw):
@@ -52,19 +69,14 @@ class AbbBackend(DownloadBackend):
         kw.setdefault("byte_order", "little")
         if kw["float_width"] != 4 or kw["byte_order"] != "little":
             raise ValueError("the RAPID server speaks little-endian float32 simple_message only")
+        if self.j23_coupled:
+            given = kw.get("convention")
+            if given is not None and not given.is_identity:
+                raise ValueError("both ~J23_coupled and a joint_convention are set: give the coupling once "
+                                 "(the cell's controller.yaml joint_convention)")
+            kw["convention"] = j23_coupling(1.0, "abb_driver J23_coupled (~J23_coupled:=true)",
+                                            len([n for n in joints.controller_slots if n]))
         super().__init__(joints, **kw)
-
-    def _to_controller(self, values):
-        if self.j23_coupled and len(values) >= 3:
-            values = list(values)
-            values[2] = values[2] + values[1]
-        return values
-
-    def _from_controller(self, values):
-        if self.j23_coupled and len(values) >= 3:
-            values = list(values)
-            values[2] = values[2] - values[1]
-        return values
 
     def _make_stream(self, trajectory, current):
         ctrl = [k for k in self.slot_index if k is not None]

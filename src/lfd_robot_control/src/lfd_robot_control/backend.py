@@ -42,10 +42,15 @@ class RobotState:
 
 class Backend:
     """Interface: start(trajectory) begins a validated Trajectory from the current state
-    (the server stops a running one first); stop() halts now and returns whether the
-    controller confirmed; busy() says whether a trajectory runs; state() -> RobotState;
-    ready() says whether commands can be taken (with the reason when not)."""
+    (the server stops a running one first) and may return a note for the log; stop() halts
+    now and returns whether the controller confirmed; wait_standstill() waits until the
+    controller reports the robot standing after a stop; busy() says whether a trajectory
+    runs; state() -> RobotState; ready() says whether commands can be taken (with the reason
+    when not)."""
     name = "abstract"
+    # How close (rad or m, every joint) a first point must be to the robot's position for the
+    # controller to take it as "already there"; farther, the first point is a move (approach.py).
+    start_point_tolerance = 1e-6
 
     def ready(self):
         return True, ""
@@ -61,6 +66,10 @@ class Backend:
 
     def state(self):
         raise NotImplementedError
+
+    def wait_standstill(self, timeout):
+        """After a stop: True once the robot stands (its state is then where it stopped)."""
+        return True
 
     def info(self):
         """(controller model, address) for get_robot_info."""

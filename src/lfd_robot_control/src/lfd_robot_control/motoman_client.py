@@ -8,10 +8,18 @@ The command sequence, as motoman_driver uses it:
   STOP_TRAJ_MODE. Nothing is enabled implicitly.
 - per trajectory: CHECK_MOTION_READY (not ready: refused with MotoROS's reason); the start
   point as JOINT_TRAJ_PT_FULL sequence 0 (no motion; MotoROS checks it is the commanded
-  position); then the points 1..N, one request at a time. Each carries time_from_start,
-  positions and velocities (MotoROS interpolates a cubic through both); a trajectory
-  without velocities gets finite-difference ones. When the first point has time > 0 the
-  start point is the robot's current position at time 0.
+  position within START_MAX_PULSE_DEVIATION = 30 pulses: MotoPlus MotionServer.c/.h, else 3011);
+  then the points 1..N, one request at a time. Each carries time_from_start, positions and
+  velocities (MotoROS interpolates a cubic through both); a trajectory without velocities
+  gets finite-difference ones. Times are rounded to whole milliseconds before sending
+  (MotoROS truncates them to ms; rounding here keeps every segment's time what was asked,
+  at least 1 ms). When the first point is farther than `start_point_tolerance` from where
+  the robot stands, the server gives it a time > 0 (approach.py) and the start point is the
+  robot's position at time 0, so the start check holds; motoman_driver itself refuses a
+  first point more than 1e-4 rad (halved) from joint_states.
+- a trajectory that replaces a running one: the server sends STOP_MOTION, waits for
+  ROBOT_STATUS to report the robot standing (in_motion FALSE after the stop), and starts the
+  new one from where the robot stopped (its start point is that position), as above.
 - BUSY (the controller's single pending-point slot is taken) is retried every
   `busy_retry` s; a controller still BUSY `busy_margin` s after the previous point's time
   is stuck: the trajectory is aborted (ERROR_BUSY_TIMEOUT).
@@ -44,6 +52,16 @@ def finite_difference_velocities(times, positions):
     return vel
 
 
+def whole_milliseconds(times):
+    """Times rounded to whole ms, each at least 1 ms after the one before (MotoROS works in
+    integer ms and drops a point whose time does not increase)."""
+    ms = np.round(np.asarray(times, dtype=float) * 1000.0)
+    for i in range(1, len(ms)):
+        if ms[i] <= ms[i - 1]:
+            ms[i] = ms[i - 1] + 1.0
+    return ms / 1000.0
+
+
 class MotomanStream(_Stream):
     """The JOINT_TRAJ_PT_FULL points of one trajectory: index 0 is the start point."""
 
@@ -57,6 +75,7 @@ class MotomanStream(_Stream):
             times = np.concatenate([[0.0], times])
             pos = np.vstack([current, pos])
             vel = np.vstack([np.zeros(len(current)), vel])
+        times = whole_milliseconds(times)
         self.times, self.pos, self.vel = times, pos, vel
         self.n = len(times)
         self.robot_id = backend.robot_id
@@ -75,10 +94,20 @@ class MotomanBackend(SimpleMessageBackend):
     default_ports = {"motion": mm.MOTION_PORT, "state": mm.STATE_PORT}
     state_types = (sm.STATUS, sm.JOINT_FEEDBACK, mm.JOINT_FEEDBACK_EX)
     stream_class = MotomanStream
+    START_PULSES = 30                   # MotoROS: the start point within 30 pulses of the command
 
-    def __init__(self, joints, robot_id=0, busy_retry=0.005, busy_margin=2.0, enable_timeout=10.0, **kw):
+    def __init__(self, joints, robot_id=0, busy_retry=0.005, busy_margin=2.0, enable_timeout=10.0,
+                 pulses_per_rad=None, **kw):
         if not 0 <= int(robot_id) < mm.MAX_GROUPS:
             raise ValueError(f"robot_id {robot_id}: MotoROS groups are 0..{mm.MAX_GROUPS - 1}")
+        if pulses_per_rad is not None:
+            ppr = np.atleast_1d(np.asarray(pulses_per_rad, dtype=float))
+            if not np.all(np.isfinite(ppr) & (ppr > 0)):
+                raise ValueError(f"pulses_per_rad must be positive, not {pulses_per_rad!r}")
+            # 90 % of the 30 pulses of the smallest axis resolution
+            self.start_point_tolerance = 0.9 * self.START_PULSES / float(np.max(ppr))
+        else:
+            self.start_point_tolerance = 1e-4   # motoman_driver's own start check (rad)
         self.robot_id = int(robot_id)
         self.busy_retry = float(busy_retry)
         self.busy_margin = float(busy_margin)
@@ -92,6 +121,10 @@ class MotomanBackend(SimpleMessageBackend):
 
     def _make_codec(self, byte_order, float_width):
         return mm.MotoCodec(byte_order)
+
+    def _status_refusal(self, st):
+        """CHECK_MOTION_READY is MotoROS's own answer (with its subcode), asked per trajectory."""
+        return None
 
     @property
     def start_timeout(self):
@@ -247,16 +280,18 @@ class MotomanBackend(SimpleMessageBackend):
     def _state_message(self, conn, msg_type, msg):
         with self._lock:
             if msg_type == sm.STATUS:
-                alarm = msg.in_error == sm.TRI_TRUE and (self._ctrl_status is None or
-                                                         self._ctrl_status.in_error != sm.TRI_TRUE)
-                self._set_status(conn, msg)
+                self._set_status(conn, msg)     # an alarm, e-stop or not-ready aborts the stream
             elif msg_type == sm.JOINT_FEEDBACK:
                 self._group(conn, msg)
             else:
                 for block in msg.groups:
                     self._group(conn, block)
-        if msg_type == sm.STATUS and alarm:
-            self._abort_stream(f"controller alarm {msg.error_code}", msg.error_code)
+
+    def _status_abort(self, old, new):
+        why = super()._status_abort(old, new)
+        if why is not None and new.in_error == sm.TRI_TRUE:
+            return f"controller alarm {new.error_code}", new.error_code or why[1]
+        return why
 
     def _group(self, conn, fb):
         self.group_feedback[int(fb.robot_id)] = fb

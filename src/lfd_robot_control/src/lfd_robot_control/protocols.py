@@ -9,7 +9,7 @@ from .sm_client import SimpleMessageBackend
 from .sm_download import DownloadBackend
 
 COMMON = ("host", "motion_port", "state_port", "byte_order", "float_width", "backoff_max",
-          "reply_timeout", "state_timeout", "initial")
+          "reply_timeout", "state_timeout", "initial", "convention")
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,7 @@ PROTOCOLS = {p.name: p for p in (
     Protocol("abb_rapid", AbbBackend, "ABB IRC5 with abb_driver's RAPID server (IRB 1600, IRB 2400, ...)",
              ("max_points", "path_tolerance", "long_trajectories", "j23_coupled")),
     Protocol("motoros", MotomanBackend, "Yaskawa Motoman YRC1000 / DX200 / DX100 / FS100 with MotoROS (GP8, ...)",
-             ("robot_id", "busy_margin", "enable_timeout")),
+             ("robot_id", "busy_margin", "enable_timeout", "pulses_per_rad")),
 )}
 
 

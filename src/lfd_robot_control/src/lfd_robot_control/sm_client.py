@@ -22,9 +22,17 @@ Differences from industrial_robot_client, on purpose:
   controller behind them here: they are reported at their commanded value, i.e. the
   trajectory's position at the current trajectory time, held after a stop or the end;
 - start() returns once the controller acknowledged the first point (a refusal of it is the
-  service's FAILURE), and a later refusal or a lost connection latches `in_error` with an
-  error code and the reason (`fault()`) until the next accepted trajectory (an error the
-  controller reports itself, such as an alarm, comes first in robot_status while it lasts).
+  service's FAILURE), and a later refusal or a lost connection is kept with an error code and
+  the reason (`fault()`, for /diagnostics and the log) until the next accepted trajectory;
+- robot_status carries the controller's own meaning: in_error, in_motion and the other flags
+  are the controller's STATUS as it reports them (nothing of the client's is mixed in); while
+  a connection is down they are UNKNOWN;
+- a trajectory runs only while the controller says it can: a STATUS that turns to e-stop,
+  error (or a new error code) or motion not possible while points are still to be sent aborts
+  it (the rest is not sent, STOP is sent), and start() refuses while the controller reports
+  an e-stop or motion not possible;
+- joint values go through the cell's joint convention (`convention`, e.g. a J2/J3 linkage
+  coupling) on the way to the controller and back.
 Like the reference client, any well-formed reply frame counts as the reply to the point
 in flight (a header-only reply included); a reply that carries a JOINT_TRAJ_PT payload of
 another sequence number is a late reply to an aborted trajectory and is ignored.
@@ -53,6 +61,8 @@ ERROR_CONNECTION_LOST = -1002   # a trajectory was cut short by a lost motion co
 ERROR_REFUSED = -1003           # the controller refused a point (FAILURE reply)
 ERROR_BUSY_TIMEOUT = -1004      # the controller stayed busy far beyond the trajectory's timing
 ERROR_NO_REPLY = -1005          # no reply from the controller within ~reply_timeout
+ERROR_STOPPED = -1006           # the controller stopped (e-stop, error, motion not possible) mid-trajectory
+ERROR_NOT_AT_END = -1007        # a download part did not reach its end: the next part is not sent
 DEFAULT_VELOCITY = 0.1          # JOINT_TRAJ_PT velocity when a point has no velocities
 
 
@@ -139,7 +149,7 @@ class SimpleMessageBackend(Backend):
     def __init__(self, joints, host="127.0.0.1", motion_port=None, state_port=None,
                  byte_order="little", float_width=4, connect_timeout=1.0, backoff_initial=0.1,
                  backoff_max=2.0, reply_timeout=2.0, state_timeout=2.0, initial=None, logger=None,
-                 clock=time.monotonic):
+                 clock=time.monotonic, convention=None):
         if len(joints.controller_slots) > sm.MAX_JOINTS:
             raise ValueError(f"{len(joints.controller_slots)} controller joints; simple_message "
                              f"carries at most {sm.MAX_JOINTS}")
@@ -154,6 +164,7 @@ class SimpleMessageBackend(Backend):
         self.state_timeout = state_timeout
         self.log = logger or log
         self.clock = clock
+        self.convention = None if convention is None or convention.is_identity else convention
         self.slot_index = [joints.names.index(n) if n else None for n in joints.controller_slots]
         ctrl = set(joints.controller)
         self.aux_index = np.array([i for i, n in enumerate(joints.names) if n not in ctrl], dtype=int)
@@ -164,6 +175,9 @@ class SimpleMessageBackend(Backend):
         self._known = False             # a JOINT_POSITION/JOINT_FEEDBACK arrived on this connection
         self._ctrl_status = None        # last sm.Status
         self._status_time = -math.inf   # clock time it arrived
+        self._pos_time = -math.inf      # clock time the last joint position arrived
+        self._pos_still_since = -math.inf   # clock time of a position equal to the one before
+        self._stop_time = -math.inf     # clock time of the last stop (standstill is judged after it)
         self._fault = None              # (error_code, reason), latched until the next accepted trajectory
         self._up = {"motion": False, "state": False}
         self._stream = None
@@ -183,13 +197,52 @@ class SimpleMessageBackend(Backend):
     def _make_codec(self, byte_order, float_width):
         return sm.Codec(byte_order, float_width)
 
+    def _named_slots(self):
+        return [slot for slot, k in enumerate(self.slot_index) if k is not None]
+
+    def _convert(self, values, forward, linear=False):
+        if self.convention is None:
+            return values
+        slots = self._named_slots()
+        q = np.array([values[i] for i in slots], dtype=float)
+        f = self.convention.to_controller if forward else self.convention.from_controller
+        c = f(q) - f(np.zeros_like(q)) if linear else f(q)
+        out = list(values)
+        for j, i in enumerate(slots):
+            out[i] = float(c[j])
+        return out
+
     def _to_controller(self, values):
         """ROS joint values (controller slots) -> the values the controller expects."""
-        return values
+        return self._convert(values, True)
 
     def _from_controller(self, values):
         """The controller's joint values -> ROS joint values (controller slots)."""
-        return values
+        return self._convert(values, False)
+
+    def _from_controller_velocity(self, values):
+        return self._convert(values, False, linear=True)
+
+    def _status_refusal(self, st):
+        """Why a trajectory cannot start under the controller's STATUS `st` (None: it can)."""
+        if st is None:
+            return None
+        if st.e_stopped == sm.TRI_TRUE:
+            return "the controller reports an emergency stop (e_stopped); release it first"
+        if st.motion_possible == sm.TRI_FALSE:
+            return "the controller reports motion not possible (motion_possible FALSE)"
+        return None
+
+    def _status_abort(self, old, new):
+        """Why a running trajectory must end when the STATUS turns from `old` to `new`, or None."""
+        if new.e_stopped == sm.TRI_TRUE and (old is None or old.e_stopped != sm.TRI_TRUE):
+            return "the controller reports an emergency stop", new.error_code or ERROR_STOPPED
+        if new.in_error == sm.TRI_TRUE and (old is None or old.in_error != sm.TRI_TRUE
+                                            or old.error_code != new.error_code):
+            return f"the controller reports an error (error_code {new.error_code})", new.error_code or ERROR_STOPPED
+        if new.motion_possible == sm.TRI_FALSE and (old is None or old.motion_possible != sm.TRI_FALSE):
+            return "the controller reports motion not possible", ERROR_STOPPED
+        return None
 
     def _make_stream(self, trajectory, current):
         return self.stream_class(self, trajectory, current)
@@ -208,6 +261,9 @@ class SimpleMessageBackend(Backend):
                                    f"{self.host}:{self.ports[kind]}")
             if not self._known:
                 return False, "no joint position from the controller yet"
+            why = self._status_refusal(self._ctrl_status)
+            if why:
+                return False, why
             return True, ""
 
     def start(self, trajectory):
@@ -219,6 +275,7 @@ class SimpleMessageBackend(Backend):
         with self._lock:
             stream = self._make_stream(trajectory, self._current_positions(self.clock()))
             self._pending.append(("run", stream))
+        note = getattr(stream, "note", None)
         self._wake()
         if not stream.started.wait(self.start_timeout):
             with self._lock:
@@ -228,11 +285,13 @@ class SimpleMessageBackend(Backend):
             stream.fail(why)
         if stream.error is not None:
             raise BackendError(stream.error)
+        return note
 
     def stop(self):
         done, result = threading.Event(), {}
         with self._lock:
-            self._freeze(self.clock())
+            self._stop_time = self.clock()
+            self._freeze(self._stop_time)
             stream, self._stream = self._stream, None
             for c in self._pending:
                 if c[0] == "run":
@@ -254,6 +313,27 @@ class SimpleMessageBackend(Backend):
                 return True
             return self._ctrl_status is not None and self._ctrl_status.in_motion == sm.TRI_TRUE
 
+    def _standing(self):
+        """Held under the lock: a position and a STATUS newer than the last stop arrived and
+        the controller says the robot is not in motion (no STATUS: two equal positions)."""
+        st = self._ctrl_status
+        if self._pos_time <= self._stop_time:
+            return False
+        if st is not None and self._status_time > self._stop_time:
+            return st.in_motion != sm.TRI_TRUE
+        # a controller without STATUS: two equal positions after the stop
+        return st is None and self._pos_still_since > self._stop_time
+
+    def wait_standstill(self, timeout):
+        deadline = self.clock() + timeout
+        while True:
+            with self._lock:
+                if self._standing():
+                    return True
+            if self.clock() >= deadline or self._closed.is_set():
+                return False
+            time.sleep(0.002)
+
     def state(self):
         with self._lock:
             now = self.clock()
@@ -262,30 +342,29 @@ class SimpleMessageBackend(Backend):
             st = self._ctrl_status
             connected = self._up["motion"] and self._up["state"]
             if connected and st is not None:
+                # the controller's STATUS as it reports it (industrial_msgs meaning)
                 status = RobotStatus(_tri(st.in_motion), _tri(st.motion_possible), _tri(st.in_error),
                                      int(st.error_code), _tri(st.e_stopped), _tri(st.drives_powered),
                                      st.mode if st.mode in (sm.MODE_MANUAL, sm.MODE_AUTO) else sm.MODE_UNKNOWN)
-            elif connected:
-                status = RobotStatus(in_error=sm.TRI_FALSE)
             else:
-                status = RobotStatus(in_motion=sm.TRI_UNKNOWN, motion_possible=sm.TRI_FALSE,
-                                     in_error=sm.TRI_TRUE, error_code=ERROR_NOT_CONNECTED)
-            if connected and self._fault is not None and status.in_error != sm.TRI_TRUE:
-                # the controller's own active error (an alarm) comes first, then ours
-                status.in_error, status.error_code = sm.TRI_TRUE, int(self._fault[0])
+                status = RobotStatus()      # no STATUS from the controller (or no connection): unknown
             desired_p = desired_v = None
             t = 0.0
             stream = self._stream or next((c[1] for c in self._pending if c[0] == "run"), None)
             if stream is not None:
-                status.in_motion = sm.TRI_TRUE
                 t = stream.time(now)
                 desired_p, desired_v = stream.sampler.sample(t)
             vel = None if self._vel is None else self._vel.copy()
             return RobotState(pos, vel, status, desired_p, desired_v, t, self._known)
 
     def fault(self):
-        """(error_code, reason) of the last refusal or abort, None once a trajectory was accepted since."""
+        """(error_code, reason) of the last refusal or abort (None once a trajectory was
+        accepted since); while a connection is down, that (ERROR_NOT_CONNECTED)."""
         with self._lock:
+            for kind in ("motion", "state"):
+                if not self._up[kind]:
+                    return (ERROR_NOT_CONNECTED, f"not connected to the controller's {kind} port "
+                                                 f"{self.host}:{self.ports[kind]}")
             return self._fault
 
     def info(self):
@@ -316,10 +395,16 @@ class SimpleMessageBackend(Backend):
             self._pos[self.aux_index] = self._current_positions(now)[self.aux_index]
 
     def _finish_if_done(self, now):
+        """The trajectory is done once all of it was taken, its time is over, and a position
+        (and STATUS, when the controller sends one) sampled after its end says it stands."""
         s = self._stream
         if s is None or not s.all_acknowledged or s.time(now) < s.sampler.end_time:
             return
-        if self._ctrl_status is not None and self._ctrl_status.in_motion == sm.TRI_TRUE:
+        end = s.t0 + s.sampler.end_time
+        if self._pos_time <= end:
+            return
+        if self._ctrl_status is not None and (self._status_time <= end or
+                                              self._ctrl_status.in_motion == sm.TRI_TRUE):
             return
         if len(self.aux_index):
             self._pos[self.aux_index] = s.traj.positions[-1][self.aux_index]
@@ -440,7 +525,13 @@ class SimpleMessageBackend(Backend):
             self._check_reply_deadline(conn)
 
     def _command(self, conn, cmd):
-        if cmd[0] == "stop":
+        if cmd[0] == "abort":
+            _, stream, why, code = cmd
+            with self._lock:
+                current = self._stream is stream
+            if current:
+                self._refused(conn, stream, why, code)
+        elif cmd[0] == "stop":
             with self._lock:
                 self._freeze(self.clock())
                 self._stream = None
@@ -604,15 +695,23 @@ class SimpleMessageBackend(Backend):
             self.log.error("%s: the controller reports an error (error_code %d)", conn.name, msg.error_code)
         self._ctrl_status = msg
         self._status_time = self.clock()
+        s = self._stream
+        if s is not None:
+            why = self._status_abort(old, msg)
+            if why is not None:
+                # the controller stopped (or will not move): nothing more of this trajectory goes out
+                self._pending.append(("abort", s, why[0], why[1]))
+                self._wake()
 
     def _set_feedback(self, msg, conn):
         if msg.valid_fields & sm.VALID_POSITION:
             self._set_positions(msg.positions, conn)
         if msg.valid_fields & sm.VALID_VELOCITY:
             vel = np.zeros(len(self.joints.names)) if self._vel is None else self._vel
+            values = self._from_controller_velocity(list(msg.velocities[:len(self.slot_index)]))
             for slot, k in enumerate(self.slot_index):
                 if k is not None:
-                    vel[k] = msg.velocities[slot]
+                    vel[k] = values[slot]
             self._vel = vel
 
     def _set_positions(self, values, conn):
@@ -621,10 +720,16 @@ class SimpleMessageBackend(Backend):
         if not all(math.isfinite(v) for v in vals):
             self.log.warning("%s: non-finite joint position from the controller ignored", conn.name)
             return
+        same = True
         for slot, k in enumerate(self.slot_index):
             if k is not None:
+                same = same and self._pos[k] == values[slot]
                 self._pos[k] = values[slot]
+        now = self.clock()
+        if same and self._known:
+            self._pos_still_since = now
         self._known = True
+        self._pos_time = now
 
 
 def _tri(v):

@@ -78,22 +78,50 @@ def standstill(positions, velocities=None, eps=1e-9):
     return [int(i) for i in np.flatnonzero(still)]
 
 
-def chunks(n, size, preferred=()):
+def chunks(n, size, preferred=(), speed=None):
     """Index ranges (first, last), inclusive, of at most `size` points each, covering 0..n-1;
-    each range starts at the previous one's last point (the robot is there when it starts).
-    A range ends at the latest `preferred` index it can reach (e.g. where the robot stands
-    anyway), else as far as it can."""
+    each range starts at the previous one's last point (the robot is there when it starts, and
+    stops there). A boundary at a `preferred` index (where the robot stands anyway) costs
+    nothing; any other boundary is a stop. The ranges make the fewest such stops and, among
+    those, put them where `speed` (one value per point) is lowest (the stop costs least
+    there); ties go to the later boundary (each range as long as it can be)."""
     if size < 2:
         raise ValueError("a chunk needs room for at least 2 points")
-    pref = np.array(sorted(set(int(i) for i in preferred)), dtype=int)
+    if n <= size:
+        return [(0, n - 1)] if n > 0 else []
+    free = np.zeros(n, dtype=bool)
+    free[[int(i) for i in preferred if 0 <= int(i) < n]] = True
+    free[n - 1] = True
+    speed = np.zeros(n) if speed is None else np.asarray(speed, dtype=float)
+    stop_cost = np.where(free, 0, 1)
+    speed_cost = np.where(free, 0.0, speed)
+    # best[i]: (stops, speed sum) to get from a boundary at i to the end; nxt[i]: its next boundary
+    stops = np.zeros(n, dtype=np.int64)
+    slow = np.zeros(n)
+    nxt = np.zeros(n, dtype=np.int64)
+    for i in range(n - 2, -1, -1):
+        k = np.arange(i + 1, min(i + size - 1, n - 1) + 1)
+        a = stop_cost[k] + stops[k]
+        b = speed_cost[k] + slow[k]
+        order = np.lexsort((-k, b, a))      # fewest stops, then slowest, then latest
+        best = int(k[order[0]])
+        stops[i], slow[i], nxt[i] = stop_cost[best] + stops[best], speed_cost[best] + slow[best], best
     out, first = [], 0
-    while True:
-        last = min(first + size - 1, n - 1)
-        if last < n - 1 and len(pref):
-            inside = pref[(pref > first) & (pref <= last)]
-            if len(inside):
-                last = int(inside[-1])
-        out.append((first, last))
-        if last >= n - 1:
-            return out
-        first = last
+    while first < n - 1:
+        out.append((first, int(nxt[first])))
+        first = int(nxt[first])
+    return out
+
+
+def point_speeds(times, positions):
+    """Per point, the largest joint speed of the moves before and after it (rad/s or m/s):
+    low where the path is slow, 0 where it stands."""
+    times = np.asarray(times, dtype=float)
+    positions = np.asarray(positions, dtype=float).reshape(len(times), -1)
+    if len(times) < 2:
+        return np.zeros(len(times))
+    seg = np.max(np.abs(np.diff(positions, axis=0)), axis=1) / np.diff(times)
+    out = np.empty(len(times))
+    out[0], out[-1] = seg[0], seg[-1]
+    out[1:-1] = np.maximum(seg[:-1], seg[1:])
+    return out
