@@ -360,6 +360,116 @@ def test_a_failed_plan_shows_the_message_at_its_keyframe(twin, browser):
     assert row and row[0] == "1" and row[1] == plan["message"] and "keyframe 1" in plan["message"], row
 
 
+def joint_state(rospy, ns="/gp8"):
+    from sensor_msgs.msg import JointState
+    m = rospy.wait_for_message(f"{ns}/joint_states", JointState, timeout=10)
+    return dict(zip(m.name, m.position))
+
+
+def standing(rospy, ns="/gp8"):
+    """Where the robot stands, once robot_status says it is not moving and joint_states is still."""
+    from lfd_msgs.msg import RobotStatus
+    seen = []
+
+    def still():
+        if rospy.wait_for_message(f"{ns}/robot_status", RobotStatus, timeout=10).in_motion.val != 0:
+            return False
+        seen.append(joint_state(rospy, ns))
+        return len(seen) > 1 and all(abs(seen[-2][j] - v) < 1e-9 for j, v in seen[-1].items())
+    assert wait_until(still, 60, step=0.05), "the robot did not come to a stand"
+    return seen[-1]
+
+
+def top_of_panel(page):
+    """(hidden, text, distance of the execute result from the panel's top in px, its class)."""
+    return page.js("const e = document.getElementById('execute-result'), p = document.getElementById('panel');"
+                   "return [e.hidden, e.textContent, e.getBoundingClientRect().top - p.getBoundingClientRect().top,"
+                   " e.className]")
+
+
+def test_demonstrate_plan_execute_twice_in_one_session_from_where_the_robot_stands(twin, browser):
+    """The operator twin, one page: demonstrate -> plan -> execute -> demonstrate -> plan ->
+    execute. Each plan starts where the robot stands (the first after the earlier test's
+    stopped execution, the second where the first execution ended), both executions are
+    accepted and run to the end, and the control server's words are at the top of the
+    panel; a plan whose start the robot has left is refused with the control server's
+    reason there, and planning again starts from the new place."""
+    from lfd_msgs.srv import CmdJointTrajectory
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    rospy = twin["rospy"]
+    page = open_page(browser, twin["url"])
+    page.js("document.getElementById('task-name').value = 'cycles'")
+    obj, pos, q = intended_places()[0]
+    start = page.twin("pose(arguments[0])", obj)
+    yaw = math.degrees(yaw_of(quat_mul(q, quat_inv(start["orientation"]))))
+
+    def demonstrate_and_plan():
+        stood = standing(rospy)
+        page.move_box(obj, pos[:2], yaw)
+        page.click("plan")
+        page.wait(lambda: page.twin("plan.state") not in ("idle", "planning"), 90, "no plan")
+        plan = page.twin("plan")
+        assert plan["state"] == "ok", plan
+        first = dict(zip(plan["joint_names"], plan["first"]))
+        assert set(first) <= set(stood) and len(first) == 8
+        off = max(abs(first[j] - stood[j]) for j in first)
+        assert off < 1e-9, f"the plan starts {off:.4f} rad from where the robot stands: {plan['message']}"
+        assert "from the robot's current state (/gp8/joint_states" in plan["message"], plan["message"]
+        shown = page.js("return document.getElementById('plan-start').textContent")
+        assert shown == plan["message"]
+        return plan, stood
+
+    ends = []
+    for cycle in range(2):
+        plan, stood = demonstrate_and_plan()
+        if cycle == 1:
+            assert max(abs(stood[j] - ends[0][j]) for j in ends[0]) < 1e-4     # where the first one ended
+        page.click("execute")
+        page.wait(lambda: (page.twin("execution") or {}).get("state") in ("done", "refused", "failed"), 90,
+                  f"cycle {cycle}: the execution did not end")
+        execution = page.twin("execution")
+        hidden, text, top, kind = top_of_panel(page)
+        assert execution["state"] == "done", (execution, text)
+        assert not hidden and kind == "ok" and text.startswith("Executed: the robot reached the end of the plan")
+        assert execution["message"] and execution["message"] in text      # the control server's own line
+        assert top < 80, top                                              # under the title, not below the fold
+        ends.append(standing(rospy))
+        page.click("back")
+        page.click("reset")
+        page.wait(lambda: not page.twin("keyframes") and page.twin("held") is None, 10, "reset")
+
+    # the robot moved away after planning: Execute is refused, and the page says why, on top
+    plan, stood = demonstrate_and_plan()
+    names = sorted(stood)
+    away = {j: stood[j] + (0.2 if j == "joint_1_s" else 0.0) for j in names}
+    traj = JointTrajectory(joint_names=names, points=[
+        JointTrajectoryPoint(positions=[stood[j] for j in names], velocities=[0.0] * len(names),
+                             time_from_start=rospy.Duration(0.0)),
+        JointTrajectoryPoint(positions=[away[j] for j in names], velocities=[0.0] * len(names),
+                             time_from_start=rospy.Duration(1.0))])
+    assert rospy.ServiceProxy("/gp8/joint_path_command", CmdJointTrajectory)(traj).code.val == 1
+    moved = standing(rospy)
+    assert abs(moved["joint_1_s"] - away["joint_1_s"]) < 1e-6
+    page.click("execute")
+    page.wait(lambda: (page.twin("execution") or {}).get("state") in ("refused", "failed", "running"), 30,
+              "no answer to Execute")
+    execution = page.twin("execution")
+    hidden, text, top, kind = top_of_panel(page)
+    assert execution["state"] == "refused" and execution["code"] == -1, execution
+    assert "joint_1_s" in execution["message"] and "from the current position" in execution["message"], execution
+    assert not hidden and kind == "error" and text == f"Execute refused: {execution['message']}" and top < 80
+    assert "code -1" not in text
+    # planning again starts from where the robot now is
+    page.click("plan")
+    page.wait(lambda: page.twin("plan.state") not in ("idle", "planning"), 90, "no plan")
+    plan = page.twin("plan")
+    assert plan["state"] == "ok" and abs(dict(zip(plan["joint_names"], plan["first"]))["joint_1_s"] -
+                                         moved["joint_1_s"]) < 1e-9, plan
+    assert top_of_panel(page)[0] is True                        # a new plan clears the last result
+    logs = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not logs, logs
+
+
 def test_demo_web_prints_the_twin_url(tmp_path):
     """scripts/demo.sh --web: the demo starts the cell's web twin and prints its URL; the
     page is served there with the operator profile; Ctrl-C stops everything."""

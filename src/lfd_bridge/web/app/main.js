@@ -25,6 +25,7 @@ const S = {
   plan: null, preview: null,
   mode: 'demo',                    // demo | preview | execute
   joints: { names: [], positions: [] },
+  controlLog: [], controlSeq: 0,   // the control server's lines about commands (~control_messages)
   latencies: [],
   fps: 0,
   frames: 0,
@@ -583,6 +584,7 @@ function invalidatePlan() {
   if (S.mode === 'preview') stopPreview();
   S.plan = null;
   $('plan-result').textContent = '';
+  $('plan-start').textContent = '';
   $('execute').disabled = true;
   $('timeline').disabled = true;
   for (const li of $('keyframes').children) {
@@ -600,6 +602,7 @@ async function plan() {
   if (!S.events.length) { status('demonstrate first: drag a box to a new place', 'error'); return; }
   window.lfdTwin.plan = { state: 'planning' };
   $('plan').disabled = true;
+  showExecution('');
   status('planning ...');
   try {
     const mtdf = await queue(async () => {
@@ -730,6 +733,7 @@ function startPreview(res, wall) {
   const stages = res.segments.length;
   $('plan-result').textContent = `planned: ${pb.duration.toFixed(1)} s, ${res.trajectory.points.length} points, ` +
     `${stages} stages, in ${res.planning_seconds.toFixed(2)} s`;
+  $('plan-start').textContent = res.message;              // the planner says where the plan starts
   $('timeline').disabled = false;
   $('play').disabled = false;
   $('execute').disabled = !S.config.can_execute;
@@ -740,7 +744,9 @@ function startPreview(res, wall) {
   }
   S.currentStage = null;
   window.lfdTwin.plan = { state: 'ok', duration: pb.duration, points: res.trajectory.points.length,
-                          planning_seconds: res.planning_seconds, wall_seconds: wall, segments: res.segments.length };
+                          planning_seconds: res.planning_seconds, wall_seconds: wall, segments: res.segments.length,
+                          message: res.message, joint_names: res.trajectory.joint_names,
+                          first: res.trajectory.points[0].positions };
   status('plan ready: preview playing');
 }
 
@@ -772,19 +778,60 @@ function tickPreview(now) {
   window.lfdTwin.preview = { t: pv.t, duration: S.plan.duration, playing: pv.playing, stage: label };
 }
 
+// the result of Execute at the top of the panel: the control server's own words (its
+// /rosout line about the command, relayed by the node on ~control_messages)
+function showExecution(text, kind = '') {
+  const el = $('execute-result');
+  el.hidden = !text;
+  el.textContent = text;
+  el.className = kind;
+}
+
+function controlLine(after, timeoutMs) {
+  return new Promise((resolve) => {
+    const t0 = performance.now();
+    const look = () => {
+      const line = S.controlLog.find((m) => m.seq >= after && m.msg.startsWith('joint_path_command: '));
+      if (line || performance.now() - t0 > timeoutMs) resolve(line || null);
+      else setTimeout(look, 20);
+    };
+    look();
+  });
+}
+
 async function execute() {
   if (!S.plan || !S.config.can_execute) return;
   $('execute').disabled = true;
+  const after = S.controlSeq;
+  window.lfdTwin.execution = { state: 'sending' };
+  showExecution('Execute: sending the plan to the control server ...');
   try {
     const res = await S.ros.callService('joint_path_command', { trajectory: S.plan.traj });
-    if (res.code.val !== 1) throw new Error(`the control server refused it (code ${res.code.val})`);
+    if (res.code.val !== 1) {
+      const line = await controlLine(after, S.config.control_messages ? 3000 : 0);
+      const why = line ? line.msg.slice('joint_path_command: '.length)
+        : `the control server gave no reason (code ${res.code.val}); see its log`;
+      window.lfdTwin.execution = { state: 'refused', code: res.code.val, message: why };
+      showExecution(`Execute refused: ${why}`, 'error');
+      status('execute refused: see the top of the panel', 'error');
+      $('execute').disabled = false;
+      return;
+    }
     S.mode = 'execute';
     S.preview = null;
     S.ghost.root.visible = false;
-    S.exec = { index: 0, done: false };
-    window.lfdTwin.execution = { state: 'running', index: 0 };
+    S.exec = { index: 0, done: false, message: '' };
+    window.lfdTwin.execution = { state: 'running', index: 0, message: '' };
+    showExecution('Execute: accepted, the robot moves', 'ok');
     status('executing: the robot moves live');
+    controlLine(after, 3000).then((line) => {
+      if (!line || S.exec?.done) return;
+      S.exec.message = line.msg.slice('joint_path_command: '.length);
+      showExecution(`Execute: ${S.exec.message}`, 'ok');
+    });
   } catch (err) {
+    window.lfdTwin.execution = { state: 'failed', message: err.message };
+    showExecution(`Execute failed: ${err.message}`, 'error');
     status(`execute failed: ${err.message}`, 'error');
     $('execute').disabled = false;
   }
@@ -810,8 +857,9 @@ function tickExecution() {
   if (best === pb.traj.points.length - 1 && bestD < 1e-3 && !ex.done) {
     ex.done = true;
     status('executed: the robot reached the end of the plan');
+    showExecution('Executed: the robot reached the end of the plan' + (ex.message ? ` (${ex.message})` : ''), 'ok');
   }
-  window.lfdTwin.execution = { state: ex.done ? 'done' : 'running', index: best, stage: label };
+  window.lfdTwin.execution = { state: ex.done ? 'done' : 'running', index: best, stage: label, message: ex.message };
 }
 
 // -- start ------------------------------------------------------------------------------------------
@@ -836,6 +884,12 @@ async function main() {
   $('connection').className = 'ok';
   S.ros.onClose(() => { $('connection').textContent = 'disconnected'; $('connection').className = 'error'; });
   S.ros.onStatus((m) => status(m.msg, m.level === 'error' ? 'error' : ''));
+  if (S.config.control_messages) {
+    S.ros.subscribe(S.config.control_messages, 'rosgraph_msgs/Log', (m) => {
+      S.controlLog.push({ seq: S.controlSeq++, level: m.level, msg: m.msg, name: m.name });
+      if (S.controlLog.length > 200) S.controlLog.splice(0, 100);
+    });
+  }
   S.ros.subscribe('joint_states', 'sensor_msgs/JointState', (m) => {
     const old = S.joints.positions;
     const moved = old.length !== m.position.length || m.position.some((v, i) => Math.abs(v - old[i]) > 1e-6);
