@@ -3,8 +3,9 @@
 Written apart from lfd_task_planner.export (nothing is imported from it): each reader parses
 the text with its own rules of the vendor's published grammar, raises GrammarError naming
 the line when a rule is broken, and returns a Program: the joint targets in radians (after
-the format's unit conversion) with their stop / blend flag and speed, and the gripper
-actions as the output states they set, in program order.
+the format's unit conversion: the controller's axis values, before any joint convention)
+with their stop / blend flag and speed, the gripper actions as the output states they set,
+in program order, and the header comments (those before the first motion).
 
 Rules checked, per format:
 - RAPID (.mod): MODULE .. ENDMODULE around declarations and routines; identifiers (a letter
@@ -54,6 +55,19 @@ class Program:
     targets: list = field(default_factory=list)
     steps: list = field(default_factory=list)          # ("move", index) | ("outputs", {out: bool}, wait s)
     tool: dict = None
+    header: list = field(default_factory=list)         # the comments before the first motion, in order
+
+
+def _header(lines, comment, motion):
+    """Texts of the comment lines (regex `comment`, group 1) before the first line matching `motion`."""
+    out = []
+    for line in lines:
+        if re.match(motion, line):
+            break
+        m = re.match(comment, line)
+        if m:
+            out.append(m.group(1).strip())
+    return out
 
 
 def _fail(where, why):
@@ -214,6 +228,7 @@ def read_rapid(text, signals):
             _wait(prog, float(m.group(2)), f"line {ln}")
             continue
         _fail(f"line {ln}", f"not a statement this reader knows: {stmt}")
+    prog.header = _header(text.split("\n"), r"[^!]*!(.*)$", r"\s*MoveAbsJ\b")
     return prog
 
 
@@ -320,6 +335,7 @@ def read_inform(raw, pulses_per_rad):
         _fail("job", "a job ends with END")
     if used != set(positions):
         _fail("job", f"positions never used: {sorted(set(positions) - used)}")
+    prog.header = _header(lines, r"'(.*)$", r"MOVJ\b")
     return prog
 
 
@@ -455,6 +471,7 @@ def read_krl(src, dat, stem, outputs):
         _fail(f".src line {ln}", f"not a statement this reader knows: {code}")
     if depth:
         _fail(".src", "FOR without ENDFOR")
+    prog.header = _header(src.split("\n"), r"[^;]*;(.*)$", r"\s*PTP\b")
     return prog
 
 
@@ -549,4 +566,5 @@ def read_tp(text, outputs):
     if set(refs) != set(defined):
         _fail("/POS", f"positions referenced {sorted(set(refs))} but defined {sorted(defined)}")
     prog.targets = [Target(defined[k], stop, speed=speed) for k, stop, speed in prog.targets]
+    prog.header = _header(mn, r"\s*\d+:\s*!(.*);$", r"\s*\d+:J P\[")
     return prog

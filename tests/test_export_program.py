@@ -82,7 +82,7 @@ def parse(exported, fmt):
 
 
 def resolution(exported, fmt):
-    """How far a written joint value may be from the planned one (rad)."""
+    """How far a written joint value may be from the planned one (rad), per axis value."""
     if fmt in ("rapid", "krl"):
         return math.radians(0.5e-4) + 1e-9
     if fmt == "tp":
@@ -96,10 +96,11 @@ def arm_positions(exported):
     return traj.positions[:, cols], cols
 
 
-def match_targets(exported, prog, fmt):
-    """Planned point of each target: the targets must be trajectory points, in order."""
+def match_targets(exported, prog, fmt, slack=1.0):
+    """Planned point of each target: the targets must be trajectory points, in order (within
+    `slack` times the format's rounding: 2 where a value was computed from two written ones)."""
     q, _ = arm_positions(exported)
-    tol = resolution(exported, fmt)
+    tol = slack * resolution(exported, fmt)
     points, k = [], 0
     for i, t in enumerate(prog.targets):
         err = np.abs(q[k:] - np.asarray(t.q)).max(axis=1)
@@ -139,6 +140,8 @@ def test_program_reads_back_onto_the_verified_trajectory(exported, fmt):
     assert points[0] == 0 and points[-1] == len(traj) - 1, "starts at the plan's start, ends at its end"
     assert 2 <= len(prog.targets) <= 40, f"{len(prog.targets)} moves from {len(traj)} points"
     assert prog.targets[0].stop and prog.targets[-1].stop
+    # the header names the joint convention: the shipped cells' controllers count as the URDF does
+    assert "controller axes = URDF joints" in " ".join(prog.header), prog.header
     # the gripper actions of the plan, in order, each at a stop at its planned configuration
     plan_actions = [(("close" if s.stage.removeprefix("regrasp_") == "close" else "open"), s)
                     for s in traj.segments if s.stage.removeprefix("regrasp_") in ("open", "close", "release")]
@@ -169,14 +172,14 @@ def test_program_reads_back_onto_the_verified_trajectory(exported, fmt):
             assert need - 1e-6 <= t.speed <= 100.0, f"{fmt} move {i}: {t.speed} % for a needed {need:.2f} %"
 
 
-def dense_replay(exported, prog, fmt, objects=None):
+def dense_replay(exported, prog, fmt, objects=None, slack=1.0):
     """The program as the controller moves it: joint lines between the parsed targets (in
     small steps), the planned gripper stages at its actions, and an excursion through the
     region each blended corner may cut; replayed by the planner's verification."""
     planner, traj = exported["planner"], exported["result"].trajectory
     names = traj.joint_names
     _, cols = arm_positions(exported)
-    points = match_targets(exported, prog, fmt)
+    points = match_targets(exported, prog, fmt, slack)
     grip = [s for s in traj.segments if s.stage.removeprefix("regrasp_") in ("open", "close", "release")]
     full = [traj.positions[0].copy()]
     segs, events = [], []
@@ -438,7 +441,7 @@ MUTATIONS = {
             ("DEF gp8()", "DEF other()", "named like the file"),
             ("$VEL_AXIS[AX]=", "$VEL_AXIS[AX]=10", "1 to 100")],
     "tp": [("LINE_COUNT\t= ", "LINE_COUNT\t= 1", "LINE_COUNT"),
-           ("   9:J P[1]", "   8:J P[1]", "numbered"),
+           ("   1:", "   2:", "numbered"),
            ("/END", "", "order"),
            ("J P[3]", "J P[99]", "referenced")],
 }
@@ -483,3 +486,141 @@ def test_settings_errors_name_the_key():
     for cell in usecase.CELLS:                                # the shipped settings are valid
         from lfd_task_planner.export.config import load
         assert load(REPO / f"robots/{cell}/config/export.yaml").gripper.settle_s > 0
+
+
+# ------------------------------------------------------- vendor joint conventions (issue 20, item 1)
+# Cells generated from ../shared: the LR Mate 200iC (fanuc_driver J23_factor 1: the controller's
+# J3 = J3_urdf - J2_urdf) and the IRB 2400 (abb_driver J23_coupled: J3 = J3_urdf + J2_urdf).
+# The program's joint values are the controller's; the URDF's are recovered here by the
+# vendor's rule written out (not by the exporter's code), and separately through the cell's
+# controller.yaml with lfd_task_planner.joint_convention, whose FK must equal the plan's.
+SHARED_RI = REPO.parent / "shared" / "ros-industrial"
+COUPLED = {"lrmate": ("fanuc_lrmate200ic_support/urdf/lrmate200ic.xacro", -1.0, "J3 = J3_urdf - 1*J2_urdf"),
+           "irb2400": ("abb_irb2400_support/urdf/irb2400.urdf", +1.0, "J3 = J3_urdf + 1*J2_urdf")}
+
+
+@pytest.fixture(scope="module", params=list(COUPLED))
+def coupled(request, tmp_path_factory):
+    if not SHARED_RI.is_dir():
+        pytest.skip("../shared is absent")
+    from lfd_task_planner import cell as cells
+    from lfd_task_planner.cell_generator import write_cell
+    from lfd_task_planner.export import load_cell
+    name = request.param
+    saved = os.environ.get("ROS_PACKAGE_PATH", "")
+    os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(p for p in (saved, str(SHARED_RI)) if p)
+    try:
+        folder = tmp_path_factory.mktemp(f"cell_{name}") / name
+        write_cell(SHARED_RI / COUPLED[name][0], name, folder)
+        raw = settings("gp8")                        # the use-case gripper's outputs, test pulse ratios
+        raw["inform"]["pulses_per_degree"] = TEST_PULSES
+        ecell, planner = load_cell(folder, raw)
+        robot, _ = cells.locate(folder).load()
+        objects, origin = usecase.workcell()
+        task = mtdf.parse(TASK_TEXT, scene_objects=set(objects))
+        result = planner.plan(task, objects, origin, cells.default_start(robot), budget=30.0)
+        assert result.code == 1, result.message
+        red = reduce(load_plan(result), ecell, objects)
+        out = tmp_path_factory.mktemp(f"programs_{name}")
+        files = {fmt: write_program(red, ecell, fmt, out / f"{name}{SUFFIX[fmt]}") for fmt in FORMATS}
+        targets = [(kf.object, origin @ pose_to_matrix(kf.position, kf.orientation)) for kf in task.keyframes[1::2]]
+        yield dict(cell=name, planner=planner, objects=objects, result=result, reduction=red, files=files, raw=raw,
+                   out=out, targets=targets, folder=folder, ecell=ecell)
+    finally:
+        os.environ["ROS_PACKAGE_PATH"] = saved
+
+
+def _urdf_by_vendor_rule(cell, ctrl):
+    """URDF joint values of the controller's: J3_urdf = J3 - factor * J2 (factor -1 Fanuc, +1 ABB)."""
+    q = np.array(ctrl, float)
+    q[:, 2] = q[:, 2] - COUPLED[cell][1] * q[:, 1]
+    return q
+
+
+def _as_urdf(prog, q):
+    import copy
+    out = copy.deepcopy(prog)
+    for t, v in zip(out.targets, q):
+        t.q = list(v)
+    return out
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_coupled_programs_write_the_controllers_joint_values(coupled, fmt):
+    cell, planner = coupled["cell"], coupled["planner"]
+    prog = parse(coupled, fmt)
+    assert COUPLED[cell][2] in " ".join(prog.header), f"{fmt}: the header does not name the convention"
+    ctrl = np.array([t.q for t in prog.targets])
+    points = match_targets(coupled, _as_urdf(prog, _urdf_by_vendor_rule(cell, ctrl)), fmt, slack=2.0)
+    q, _ = arm_positions(coupled)
+    plan = q[points]
+    assert points[0] == 0 and points[-1] == len(q) - 1
+    # in the program's units (degrees): J3 = J3_urdf - J2_urdf (Fanuc), J3_urdf + J2_urdf (ABB)
+    tol = 2 * math.degrees(resolution(coupled, fmt))
+    deg, plan_deg = np.degrees(ctrl), np.degrees(plan)
+    assert np.abs(deg[:, 2] - (plan_deg[:, 2] + COUPLED[cell][1] * plan_deg[:, 1])).max() <= tol
+    others = [0, 1, 3, 4, 5]
+    assert np.abs(deg[:, others] - plan_deg[:, others]).max() <= tol / 2
+    assert np.abs(plan_deg[:, 1]).max() > 10.0, "J2 moves: the coupling changes J3 by degrees"
+    # FK of the cell's convention (controller.yaml) applied back equals the plan's FK; the raw
+    # controller values taken as URDF values would put the TCP elsewhere
+    from lfd_task_planner.joint_convention import load as load_convention
+    conv = load_convention(coupled["folder"] / "config/controller.yaml")
+    back = conv.from_controller(ctrl)
+
+    def tcp(qs):
+        return np.array([planner.model.link_transforms(dict(zip(planner.arm_joints, x)))[planner.tcp] for x in qs])
+    want, got, raw = tcp(plan), tcp(back), tcp(ctrl)
+    assert np.abs(got[:, :3, 3] - want[:, :3, 3]).max() < 1e-4
+    assert np.abs(got[:, :3, :3] - want[:, :3, :3]).max() < 1e-4
+    assert np.linalg.norm(raw[:, :3, 3] - want[:, :3, 3], axis=1).max() > 0.05
+    # speeds: the share of the controller's axis speeds keeps the planned time
+    traj = coupled["result"].trajectory
+    vmax = np.array([planner.model.joints[j].velocity for j in planner.arm_joints])
+    period = float(np.median(np.diff(traj.times)))
+    for i in range(1, len(prog.targets)):
+        a, b = points[i - 1], points[i]
+        while a + 1 < b and np.abs(q[a + 1] - q[a]).max() < 1e-12:
+            a += 1
+        dt = traj.times[b] - traj.times[a]
+        t = prog.targets[i]
+        if t.time is not None:
+            assert abs(t.time - dt) < 1e-3
+        else:
+            need = 100.0 * float(np.max(np.abs(ctrl[i] - ctrl[i - 1]) / ((dt + 2 * period) * vmax)))
+            assert need - 1e-3 <= t.speed <= 100.0, f"{fmt} move {i}: {t.speed} % for a needed {need:.2f} %"
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_coupled_program_path_passes_the_collision_replay(coupled, fmt):
+    prog = parse(coupled, fmt)
+    urdf = _as_urdf(prog, _urdf_by_vendor_rule(coupled["cell"], [t.q for t in prog.targets]))
+    problems, _ = dense_replay(coupled, urdf, fmt, slack=2.0)
+    assert problems == [], problems
+
+
+@pytest.mark.parametrize("coupled", ["lrmate"], indirect=True)
+def test_export_program_node_reads_the_cells_convention(coupled, tmp_path):
+    """The node on a generated cell folder: the convention comes from its controller.yaml."""
+    traj = coupled["result"].trajectory
+    path = tmp_path / "lrmate_planned_trajectory.yaml"
+    report.write_yaml(path, {
+        "segments": [{"keyframe": s.keyframe_index, "type": s.keyframe_type, "object": s.object_id,
+                      "stage": s.stage, "points": [s.first_point, s.last_point]} for s in traj.segments],
+        **report.trajectory_dict(traj.joint_names, traj.times, traj.positions, traj.velocities)})
+    config = tmp_path / "export.yaml"
+    config.write_text(yaml.safe_dump(settings("gp8")))
+    env = {k: v for k, v in os.environ.items() if k != "ROS_MASTER_URI"}
+    env["ROS_PACKAGE_PATH"] = os.pathsep.join(p for p in (env.get("ROS_PACKAGE_PATH", ""), str(SHARED_RI)) if p)
+    run = subprocess.run(["rosrun", "lfd_task_planner", "export_program", "--cell", str(coupled["folder"]),
+                          "--plan", str(path), "--format", "tp", "--out", str(tmp_path / "lrmate.ls"),
+                          "--config", str(config)], capture_output=True, text=True, timeout=300, env=env)
+    assert run.returncode == 0, run.stderr
+    assert "joint convention: J3 = J3_urdf - 1*J2_urdf" in run.stdout
+    raw = settings("gp8")
+    outs = {raw["tp"].get("outputs", {}).get(n, n): n
+            for n in sorted(set(raw["gripper"]["close"]) | set(raw["gripper"]["open"]))}
+    prog = readers.read_tp((tmp_path / "lrmate.ls").read_text(), outs)
+    ctrl = np.array([t.q for t in prog.targets])
+    mine = np.array([t.q for t in parse(coupled, "tp").targets])
+    assert ctrl.shape == mine.shape and np.abs(ctrl - mine).max() < 1e-9

@@ -8,8 +8,11 @@ KUKA KRL (.src + .dat) and Fanuc TP (.ls), for cells that run without a ROS driv
 The plan (a PlanResult, the demo report's planned trajectory YAML, or a planning response)
 is reduced to few joint moves that are checked again against the scene (waypoints.py); a
 program is written only when that check passes. Settings per cell:
-robots/<cell>/config/export.yaml (config.py). docs/export.md describes the formats, the
-check and how to load each program.
+robots/<cell>/config/export.yaml (config.py). Joint values are written as the controller
+counts its axes: the cell's joint convention (controller.yaml `joint_convention`,
+lfd_task_planner.joint_convention) is applied to every joint target and named in the
+program's header. docs/export.md describes the formats, the check and how to load each
+program.
 """
 import dataclasses
 from dataclasses import dataclass, field
@@ -18,7 +21,8 @@ from pathlib import Path
 from . import config as _config
 from . import fanuc_tp, inform, krl, rapid, waypoints
 from .config import FORMATS, ExportConfig, ExportConfigError
-from .plan_input import ExportCell, ExportError, PlannedTask, cell_dir, cell_from_planner, load_cell, load_plan
+from .plan_input import (ExportCell, ExportError, PlannedTask, cell_convention, cell_dir, cell_from_planner, load_cell,
+                         load_plan)
 from .waypoints import GripperAction, Move, Reduction, reduce
 
 WRITERS = {"rapid": rapid, "inform": inform, "krl": krl, "tp": fanuc_tp}
@@ -27,7 +31,7 @@ ALIASES = {"abb": "rapid", "mod": "rapid", "yaskawa": "inform", "jbi": "inform",
            "kuka": "krl", "src": "krl", "fanuc": "tp", "ls": "tp"}
 
 __all__ = ["export_program", "export_programs", "write_program", "reduce", "load_plan", "load_cell",
-           "cell_from_planner",
+           "cell_from_planner", "cell_convention",
            "ExportError", "ExportConfigError", "ExportConfig", "ExportCell", "PlannedTask", "Reduction",
            "Move", "GripperAction", "FORMATS", "rapid", "inform", "krl", "fanuc_tp", "waypoints"]
 
@@ -89,7 +93,7 @@ def _cell(cell, settings, planner):
         if settings is None:
             path = cell_dir(cell) / "config" / "export.yaml"
             settings = _config.load(path) if path.is_file() else None
-        return cell_from_planner(planner, Path(str(cell)).name, settings)
+        return cell_from_planner(planner, Path(str(cell)).name, settings, convention=cell_convention(cell))
     return load_cell(cell, settings)[0]
 
 

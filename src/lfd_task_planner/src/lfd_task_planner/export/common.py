@@ -1,7 +1,9 @@
 """What the four writers share: program names, speed shares in percent, the comment text of
-each step, and the tool frame in each vendor's angle convention."""
+each step, the joint convention's header text and the controller's axis values, and the
+tool frame in each vendor's angle convention."""
 import math
 import re
+import textwrap
 
 import numpy as np
 
@@ -116,7 +118,24 @@ def header_lines(reduction, cell, source):
         f"held object attached; clearance kept at least {1000 * st.clearance_m:.1f} mm,",
         f"largest deviation from the plan {1000 * st.max_deviation_m:.1f} mm (TCP).",
         "The first move, from where the robot stands to the start, is not checked.",
+        convention_line(cell),
     ]
+
+
+def convention_line(cell):
+    """The joint convention the joint values are written in (the cell's controller.yaml)."""
+    return ascii_text(f"Joint values as the controller counts its axes: {cell.convention.describe()}.")
+
+
+def convention_comments(cell, limit):
+    """convention_line cut into comments of at most `limit` characters (INFORM, TP)."""
+    text = ascii_text(f"JOINTS: {cell.convention.describe()}")
+    return textwrap.wrap(text, limit, break_long_words=True, break_on_hyphens=False)
+
+
+def controller_degrees(cell, q):
+    """The controller's axis values in degrees of URDF arm joint values q (rad)."""
+    return np.degrees(cell.controller_values(q))
 
 
 def steps_with_index(reduction):

@@ -1,15 +1,16 @@
-"""Fanuc TP program in its ASCII form (.ls: /PROG, /ATTR, /MN, /POS, /END): numbered lines
-in /MN, joint moves `J P[n] x% FINE` where the arm must stop and `CNTn` elsewhere (x: per
-cent of the axes' maximum speed, the share the move's leading axis needs to keep the planned
+"""Fanuc TP program in its ASCII form (.ls: /PROG, /ATTR, /MN, /POS, /END): numbered lines in
+/MN, joint moves `J P[n] x% FINE` where the arm must stop and `CNTn` elsewhere (x: per cent
+of the axes' maximum speed, the share the move's leading axis needs to keep the planned
 time), the gripper as DO[]=ON/OFF followed by WAIT (sec), and the positions in joint
-representation (J1-J6 in degrees). LINE_COUNT in /ATTR is the number of /MN lines. The
-tool frame cannot be defined in a TP program: its values are given in a comment for the
-UTOOL the program selects."""
+representation (J1-J6 in degrees as the controller counts them: the cell's joint convention,
+e.g. fanuc_driver's J2/J3 linkage, is applied and named in the header comments). LINE_COUNT
+in /ATTR is the number of /MN lines. The tool frame cannot be defined in a TP program: its
+values are given in a comment for the UTOOL the program selects."""
 import datetime
 
-import numpy as np
 
-from .common import short, fixed_xyz_deg, outputs_for, percent, program_name, steps_with_index
+from .common import (controller_degrees, convention_comments, short, fixed_xyz_deg, outputs_for, percent,
+                     program_name, steps_with_index)
 from .waypoints import Move
 
 EXTENSION = ".ls"
@@ -46,8 +47,9 @@ def write(reduction, cell, name=None, source="the plan", date=None):
           _comment(f"{st.moves} moves, checked"),
           _comment("FIRST MOVE IS NOT CHECKED"),
           _comment(f"UTOOL {ut}: X{_z(1000 * t[0, 3])} Y{_z(1000 * t[1, 3])} Z{_z(1000 * t[2, 3])}"),
-          _comment(f"UTOOL {ut}: W{_z(w)} P{_z(p)} R{_z(r)}"),
-          f"UFRAME_NUM={uf} ;", f"UTOOL_NUM={ut} ;"]
+          _comment(f"UTOOL {ut}: W{_z(w)} P{_z(p)} R{_z(r)}")]
+    mn += [_comment(text) for text in convention_comments(cell, COMMENT_LIMIT)]
+    mn += [f"UFRAME_NUM={uf} ;", f"UTOOL_NUM={ut} ;"]
     pos = []
     for n, step in steps_with_index(reduction):
         if isinstance(step, Move):
@@ -55,7 +57,7 @@ def write(reduction, cell, name=None, source="the plan", date=None):
             speed = int(cfg.first_move_percent) if step.first else int(percent(step.speed, 1, cfg.max_speed_percent))
             mn.append(_comment(short(step)))
             mn.append(f"J P[{k}] {max(1, speed)}% {'FINE' if step.stop else f'CNT{cnt}'} ;")
-            deg = np.degrees(step.q)
+            deg = controller_degrees(cell, step.q)
             joints = [f"J{i + 1}={round(v, 3) + 0.0:10.3f} deg" for i, v in enumerate(deg)]
             rows = [",\t".join(joints[i:i + 3]) for i in range(0, len(joints), 3)]
             pos.append(f"P[{k}]{{\n   GP1:\n\tUF : {uf}, UT : {ut},\t\n\t" + ",\n\t".join(rows) + "\n};")

@@ -4,14 +4,15 @@ leading axis needs to keep the planned time), PL=0 where the arm must stop and t
 configured positioning level elsewhere, the gripper as DOUT OT#() followed by TIMER (the
 settle time).
 
-Pulses come from the per-axis ratios of the cell's export.yaml (inform.pulses_per_degree or
+Pulses are the controller's axis values (the URDF's after the cell's joint convention, named
+in the job's first comments) times the per-axis ratios of the cell's export.yaml (inform.pulses_per_degree or
 pulses_per_radian: the controller's parameters, as MotoROS converts with them); without them
 the export is refused, since a guess would move the robot somewhere else."""
 import datetime
 
 import numpy as np
 
-from .common import short, outputs_for, percent, program_name, steps_with_index
+from .common import convention_comments, short, outputs_for, percent, program_name, steps_with_index
 from .plan_input import ExportError
 from .waypoints import Move
 
@@ -61,9 +62,10 @@ def write(reduction, cell, name=None, source="the plan", date=None):
     positions, inst = [], []
     if inf.get("pulses_example", False):
         inst.append(_comment("EXAMPLE PULSES: NOT FOR A ROBOT"))
+    inst += [_comment(text) for text in convention_comments(cell, COMMENT_LIMIT)]
     for n, step in steps_with_index(reduction):
         if isinstance(step, Move):
-            pulses = np.rint(step.q * per_rad).astype(np.int64)
+            pulses = np.rint(cell.controller_values(step.q) * per_rad).astype(np.int64)
             if np.any(np.abs(pulses) > 2 ** 31 - 1):
                 raise ExportError(f"move {n}: a pulse count is out of range; check the pulse ratios")
             positions.append(f"C{n:05d}=" + ",".join(str(int(p)) for p in pulses))

@@ -1,12 +1,12 @@
-"""KUKA KRL program (.src + .dat): the targets as E6AXIS aggregates (degrees) in the data
-list, PTP to each with $VEL_AXIS set per move (per cent of the axes' maximum speed, the share
-the move's leading axis needs to keep the planned time) and $ACC_AXIS once, C_PTP with
-$APO.CPTP where the corner may be blended, the gripper as $OUT[] after WAIT SEC 0 (an advance
-run stop, so the outputs switch when the robot has arrived) followed by WAIT SEC (the settle
-time). The DEF and DEFDAT names are the file name."""
-import numpy as np
+"""KUKA KRL program (.src + .dat): the targets as E6AXIS aggregates (degrees, after the cell's
+joint convention) in the data list, PTP to each with $VEL_AXIS set per move (per cent of the
+axes' maximum speed, the share the move's leading axis needs to keep the planned time) and
+$ACC_AXIS once, C_PTP with $APO.CPTP where the corner may be blended, the gripper as $OUT[]
+after WAIT SEC 0 (an advance run stop, so the outputs switch when the robot has arrived)
+followed by WAIT SEC (the settle time). The DEF and DEFDAT names are the file name."""
 
-from .common import describe, euler_zyx_deg, header_lines, outputs_for, percent, program_name, steps_with_index
+from .common import (controller_degrees, describe, euler_zyx_deg, header_lines, outputs_for, percent, program_name,
+                     steps_with_index)
 from .waypoints import Move
 
 EXTENSIONS = (".src", ".dat")
@@ -50,7 +50,7 @@ def write(reduction, cell, name=None, source="the plan"):
            f"A {_f(a)},B {_f(b)},C {_f(c)}}}"]
     for n, step in steps_with_index(reduction):
         if isinstance(step, Move):
-            deg = np.degrees(step.q)
+            deg = controller_degrees(cell, step.q)
             axes = ",".join(f"A{i + 1} {_f(v)}" for i, v in enumerate(deg))
             ext = ",".join(f"E{i} 0.0" for i in range(1, 7))
             dat.append(f"  DECL E6AXIS XP{n}={{{axes},{ext}}}")

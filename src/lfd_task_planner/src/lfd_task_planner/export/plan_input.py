@@ -1,12 +1,14 @@
 """What the exporter starts from: a planned task (the planner's PlanResult, the demo
 report's planned trajectory YAML, or a compute_motion_plan_from_task response) as one
-PlannedTask, and a robot cell (the planner's view of robots/<cell> plus its export.yaml)."""
+PlannedTask, and a robot cell (the planner's view of robots/<cell> plus its export.yaml and
+the joint convention of its controller.yaml)."""
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from .. import joint_convention
 from ..task.trajectory import Segment
 from ..transforms import invert
 from . import config as export_config
@@ -149,6 +151,20 @@ class ExportCell:
     config: export_config.ExportConfig = None
     support_distance: float = 0.002
     extra: dict = field(default_factory=dict)
+    convention: joint_convention.JointConvention = None   # controller axes from URDF joints (controller.yaml)
+
+    def __post_init__(self):
+        if self.convention is None:
+            self.convention = joint_convention.JointConvention(
+                source=f"identity: no joint convention was given for cell '{self.name}'")
+        try:
+            self.convention.check_axes(len(self.arm_joints), f"cell '{self.name}' joint convention")
+        except joint_convention.JointConventionError as exc:
+            raise ExportError(str(exc)) from None
+
+    def controller_values(self, q):
+        """The controller's axis values (rad, controller order) of URDF arm joint values q."""
+        return self.convention.to_controller(q)
 
     @property
     def flange_to_tcp(self):
@@ -160,9 +176,41 @@ class ExportCell:
         return invert(t[flange]) @ t[self.tcp]
 
 
-def cell_from_planner(planner, name, config=None, disabled_pairs=None):
+def cell_convention(cell):
+    """The JointConvention of a cell (name of lfd_robots or folder): its controller.yaml's
+    joint_convention; the identity, saying so, when the cell or the file is not found."""
+    try:
+        root = cell_dir(cell)
+    except ExportError:
+        return joint_convention.JointConvention(
+            source=f"identity: cell '{cell}' not found, so no controller.yaml states its joint convention")
+    path = root / "config" / "controller.yaml"
+    if not path.is_file():
+        return joint_convention.JointConvention(source=f"identity: {path} is missing")
+    try:
+        return joint_convention.load(path)
+    except joint_convention.JointConventionError as exc:
+        raise ExportError(str(exc)) from None
+
+
+def _convention(value, name):
+    if value is None:
+        return cell_convention(name)
+    if isinstance(value, joint_convention.JointConvention):
+        return value
+    try:
+        if isinstance(value, dict):
+            return joint_convention.from_controller_yaml(value, "<controller settings>") \
+                if "joint_convention" in value else joint_convention.JointConvention.from_dict(value)
+        return joint_convention.load(value)
+    except joint_convention.JointConventionError as exc:
+        raise ExportError(str(exc)) from None
+
+
+def cell_from_planner(planner, name, config=None, disabled_pairs=None, convention=None):
     """ExportCell of a TaskPlanner; `config` an ExportConfig, a path or a mapping.
-    disabled_pairs defaults to the SRDF pairs the planner was built with."""
+    disabled_pairs defaults to the SRDF pairs the planner was built with. `convention` is a
+    JointConvention, a controller.yaml path or mapping; by default the cell `name`'s."""
     if disabled_pairs is None:
         disabled_pairs = planner.disabled_pairs
     if config is None or isinstance(config, dict):
@@ -176,7 +224,7 @@ def cell_from_planner(planner, name, config=None, disabled_pairs=None):
                           f"are given as a share of it)")
     return ExportCell(name, model, {frozenset((p.link1, p.link2)) if hasattr(p, "link1") else frozenset(p) for p in disabled_pairs}, list(planner.arm_joints),
                       list(planner.finger_joints), planner.tcp, planner.attach_link, list(planner.gripper_links),
-                      limits, config, planner.cfg.support_distance)
+                      limits, config, planner.cfg.support_distance, convention=_convention(convention, name))
 
 
 def cell_dir(cell):
@@ -198,7 +246,8 @@ def cell_dir(cell):
 
 def load_cell(cell, config=None, planner_config=None):
     """(ExportCell, TaskPlanner) of robots/<cell> (a name or a directory holding
-    urdf/<name>_cell.xacro and config/<name>.srdf, grasp_data.yaml, export.yaml)."""
+    urdf/<name>_cell.xacro and config/<name>.srdf, grasp_data.yaml, export.yaml, and
+    controller.yaml with the joint convention)."""
     from .. import srdf
     from ..kinematics import ArmKinematics
     from ..robot_model import RobotModel
@@ -220,4 +269,4 @@ def load_cell(cell, config=None, planner_config=None):
     planner = TaskPlanner(model, ArmKinematics(model), GraspData.from_yaml(grasp.read_text()),
                           semantic.disabled_collisions, planner_config)
     pairs = {frozenset((d.link1, d.link2)) for d in semantic.disabled_collisions}
-    return cell_from_planner(planner, name, config, pairs), planner
+    return cell_from_planner(planner, name, config, pairs, cell_convention(root)), planner

@@ -1,13 +1,13 @@
-"""ABB RAPID module (.mod): one CONST jointtarget per move (robot axes in degrees, external
-axes unused: 9E9), MoveAbsJ with the planned time of each move (\\T), `fine` where the arm
-must stop (start, every gripper action, the end, and corners that are not free) and the
-configured zone elsewhere, the gripper as SetDO on the configured signals followed by
-WaitTime \\InPos (the settle time), and a PERS tooldata of the cell's TCP in tool0."""
+"""ABB RAPID module (.mod): one CONST jointtarget per move (robot axes in degrees as the
+controller counts them, i.e. after the cell's joint convention; external axes unused: 9E9),
+MoveAbsJ with the planned time of each move (\\T), `fine` where the arm must stop (start,
+every gripper action, the end, and corners that are not free) and the configured zone
+elsewhere, the gripper as SetDO on the configured signals followed by WaitTime \\InPos (the
+settle time), and a PERS tooldata of the cell's TCP in tool0."""
 import math
 
-import numpy as np
-
-from .common import describe, header_lines, outputs_for, program_name, quaternion_wxyz, steps_with_index
+from .common import (controller_degrees, describe, header_lines, outputs_for, program_name, quaternion_wxyz,
+                     steps_with_index)
 from .waypoints import Move
 
 EXTENSION = ".mod"
@@ -63,7 +63,7 @@ def write(reduction, cell, name=None, source="the plan"):
                 body.append(f"        SetDO {signals[out]}, {1 if state else 0};")
             body.append(f"        WaitTime \\InPos, {cfg.gripper.settle_s:.2f};")
     for target, step in names:
-        deg = np.degrees(step.q)
+        deg = controller_degrees(cell, step.q)
         lines.append(f"    CONST jointtarget {target} := [[{','.join(_num(x) for x in deg)}],"
                      f"[9E9,9E9,9E9,9E9,9E9,9E9]];")
     lines.append("")

@@ -45,7 +45,7 @@ class Move:
     q: np.ndarray
     stop: bool
     duration: float            # planned time from the previous target (s); 0 for the first move
-    speed: float               # share of the axes' maximum speed the leading axis needs (0, 1]
+    speed: float               # share of the axes' maximum speed the leading axis needs (0, 1], controller axes
     stage: str
     keyframe: int
     keyframe_type: str
@@ -477,7 +477,11 @@ class Reducer:
             prev = a
             for point, (line, dev_m, dev_rad, clearance, required) in self._reduce_stage(a, b, kind, allowed):
                 dt = float(self.t[point] - self.t[prev])
-                dq = np.abs(self.q[point][self.arm] - self.q[prev][self.arm])
+                # the share of the axes' speeds in the controller's axes (a J2/J3 linkage moves
+                # the controller's J3 by the difference); the joint line is the same line
+                # there, since the convention is affine
+                to_ctrl = self.cell.convention.to_controller
+                dq = np.abs(to_ctrl(self.q[point][self.arm]) - to_ctrl(self.q[prev][self.arm]))
                 speed = float(np.max(dq / (dt * self.cell.velocity_limits)))
                 mv = Move(point, self.q[point][self.arm].copy(), False, dt, speed, seg.stage, seg.keyframe_index,
                           seg.keyframe_type, seg.object_id, allowed=allowed, required=required)
