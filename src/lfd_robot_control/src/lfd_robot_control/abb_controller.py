@@ -211,6 +211,7 @@ class AbbController(SimServer):
         self._mode = sm.MODE_AUTO
         self.received = []
         self.activations = []
+        self.activation_starts = []          # robot axes (rad) when each activation was taken
         self.dropped_points = 0
         self.replies = 0
         self.status_override = {}
@@ -360,6 +361,8 @@ class AbbController(SimServer):
         self._buffer.append(rec)
 
     def _activate(self, points, now):
+        self._task.advance(now)
+        self.activation_starts.append(np.radians(self._task.pos))
         self.activations.append([dict(p) for p in points])
         self._task.activate([(p["joints"], p["duration"]) for p in points], now)
 
