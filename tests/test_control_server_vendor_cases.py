@@ -1,0 +1,108 @@
+"""The real nodes (rosrun control_server_node and sim_controller_node, a real master) in the
+cases where a real controller differs from the normal one (issue 20): a Fanuc-style J2/J3
+joint convention through the streaming client, an e-stop inside a split ABB download, and a
+trajectory that replaces a moving one on MotoROS."""
+import json
+import os
+import subprocess
+import time
+
+import numpy as np
+from polling import wait_for
+
+from lfd_demo.processes import free_port
+from lfd_msgs.msg import ServiceReturnCode as Code
+from test_control_server import (CONTROLLER_JOINTS, JOINTS, control_server, diag_value,  # noqa: F401
+                                 diagnostics_of, gp8_urdf, load_controller_config, ramp)
+
+
+def sim_controller(rosrun, ns, protocol, *params):
+    mp, sp, io = free_port(), free_port(), free_port()
+    ctl = rosrun("lfd_robot_control", "sim_controller_node", f"__ns:={ns}", f"_protocol:={protocol}",
+                 f"_motion_port:={mp}", f"_state_port:={sp}", f"_io_port:={io}", *params,
+                 name=f"sim_{ns.strip('/')}")
+    ctl.wait_for_service(f"{ns}/sim_controller_node/ready")
+    return ctl, mp, sp
+
+
+def test_fanuc_joint_convention_round_trips_through_the_streaming_client(control_server, rosrun, rospy_client,
+                                                                         tmp_path):
+    """fanuc_driver's J23_factor 1: the controller gets J3 - J2 and reports it; joint_states
+    and the plan stay in URDF values."""
+    ns = "/vc_fanuc"
+    record = tmp_path / "points.jsonl"
+    rospy_client.set_param(f"{ns}/controller_joint_names", CONTROLLER_JOINTS)
+    rospy_client.set_param(f"{ns}/joint_convention", {
+        "source": "test: fanuc_driver J23_factor 1", "couplings": [{"axis": 3, "from": 2, "factor": -1.0}]})
+    _, mp, sp = sim_controller(rosrun, ns, "ros_industrial", f"_record:={record}", "_rate:=200")
+    r = control_server(ns, "_backend:=simple_message", "_protocol:=ros_industrial", f"_motion_port:={mp}",
+                       f"_state_port:={sp}", "_rate:=100")
+    r.wait_states()
+    t, pos = ramp(r.position(), 0.2, 0.6, 7)
+    assert r.send(JOINTS, t, pos) == Code.SUCCESS
+    assert wait_for(lambda: np.allclose(r.position()[:6], pos[-1, :6], atol=1e-5), 5.0)
+    got = [json.loads(line) for line in record.read_text().splitlines()]
+    sent = np.array([g["joints"][:6] for g in got if g["sequence"] >= 0])
+    assert len(sent) == len(t)
+    assert np.allclose(sent[:, 2], pos[:, 2] - pos[:, 1], atol=1e-6)       # J3 = J3_urdf - J2_urdf on the wire
+    assert np.allclose(np.delete(sent, 2, axis=1), np.delete(pos[:, :6], 2, axis=1), atol=1e-6)
+
+
+def test_abb_estop_inside_a_split_download_stops_the_rest(control_server, rosrun, rospy_client):
+    """The wave needs 3 RAPID downloads; an e-stop in the first: the rest is never sent (RAPID
+    would run it from wherever the robot stands), /diagnostics says why, robot_status shows
+    the controller's e-stop and then its clean state."""
+    from std_srvs.srv import SetBool
+    ns = "/vc_abb"
+    rospy_client.set_param(f"{ns}/controller_joint_names", CONTROLLER_JOINTS)
+    _, mp, sp = sim_controller(rosrun, ns, "abb_rapid", "_state_period:=0.02")
+    sub, diags = diagnostics_of(rospy_client, ns)
+    estop = rospy_client.ServiceProxy(f"{ns}/sim_controller_node/set_estop", SetBool)
+    try:
+        r = control_server(ns, "_backend:=simple_message", "_protocol:=abb_rapid", f"_motion_port:={mp}",
+                           f"_state_port:={sp}", "_rate:=100")
+        r.wait_states()
+        start = r.position()
+        t = np.linspace(0.0, 3.0, 1500)
+        pos = np.repeat(start[None, :], len(t), axis=0)
+        pos[:, :6] += 0.1 * np.sin(2 * np.pi * 10 * t / 3.0)[:, None]
+        t_send = time.monotonic()
+        assert r.send(JOINTS, t, pos) == Code.SUCCESS
+        assert r.wait_log("the robot stops 2 times at download boundaries")
+        assert wait_for(lambda: r.last_status()[0] == 1, 2.0)                # the controller moves it
+        assert estop(True).success
+        assert wait_for(lambda: r.last_status()[4] == 1, 1.0)                # e_stopped, as RAPID says
+        assert estop(False).success
+        assert wait_for(lambda: r.last_status()[4] == 0, 1.0)
+        assert wait_for(lambda: any(d.level == 2 and "emergency stop" in d.message for d in diags), 3.0)
+        held = r.position()
+        # nothing more moves it, not even once the whole trajectory's time is over
+        assert not wait_for(lambda: not np.allclose(r.position(), held, atol=1e-6),
+                            t_send + t[-1] + 0.5 - time.monotonic())
+        assert not np.allclose(held[:6], pos[-1, :6], atol=1e-3)
+        assert r.last_status()[2:4] == (0, 0)                                # no error at the controller
+    finally:
+        sub.unregister()
+
+
+def test_motoros_replacing_a_moving_trajectory(control_server, rosrun, rospy_client):
+    """A new trajectory from where joint_states showed the robot, sent while it moves: STOP_MOTION,
+    standstill, then the new one from where MotoROS stopped (it used to be refused 3011)."""
+    ns = "/vc_moto"
+    load_controller_config(rospy_client, ns, "gp8")
+    rospy_client.set_param(f"{ns}/controller_joint_names", CONTROLLER_JOINTS)
+    _, mp, sp = sim_controller(rosrun, ns, "motoros", "_state_period:=0.01")
+    r = control_server(ns, "_backend:=simple_message", f"_motion_port:={mp}", f"_state_port:={sp}", "_rate:=100")
+    r.wait_states()
+    out = subprocess.run(["rosservice", "call", f"{ns}/robot_enable"], capture_output=True, text=True,
+                         timeout=30, env=os.environ)
+    assert "success: True" in out.stdout, out.stdout + out.stderr
+    t, pos = ramp(r.position(), 0.6, 3.0, 61)
+    assert r.send(JOINTS, t, pos) == Code.SUCCESS
+    assert wait_for(lambda: r.position()[0] > pos[0, 0] + 0.1, 3.0)
+    seen = r.position()
+    assert wait_for(lambda: r.position()[0] > seen[0] + 0.004, 1.0)          # the caller's view is stale
+    t2, pos2 = ramp(seen, -0.2, 1.0, 21)
+    assert r.send(JOINTS, t2, pos2) == Code.SUCCESS
+    assert r.wait_log("starts where the robot stopped")
+    assert wait_for(lambda: np.allclose(r.position()[:6], pos2[-1, :6], atol=1e-4), 4.0)
