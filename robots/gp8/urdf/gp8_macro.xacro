@@ -3,11 +3,11 @@
   Yaskawa Motoman GP8 arm for the lfd_robots cells.
 
   Kinematics (link and joint names, origins, axes, limits) follow the
-  ROS-Industrial package motoman_gp8_support. One addition: a 'flange' link
+  ROS-Industrial package motoman_gp8_support. One addition - a 'flange' link
   on link_6_t at the tool-plate face; tool0 hangs below it, so tool0 keeps its
   pose relative to link_6_t.
 
-  Geometry: by default one primitive per link, sized from the bounding box of
+  Geometry - by default one primitive per link, sized from the bounding box of
   the support package's collision mesh plus about 5 mm. use_meshes:=true swaps
   in the support package's meshes (package://motoman_gp8_support/...).
 -->
@@ -58,7 +58,7 @@
       </primitive>
     </xacro:lfd_arm_link>
 
-    <!-- forearm: the wrist end is a fork around link_5_b, so its collision is a body box
+    <!-- forearm - the wrist end is a fork around link_5_b, so its collision is a body box
          and one box per fork arm (the tool plate turns between the arms); the visual is
          one box -->
     <link name="${prefix}link_4_r">
@@ -104,7 +104,7 @@
       </primitive>
     </xacro:lfd_arm_link>
 
-    <!-- tool plate: a disc about x that ends at the flange face (x = 0.080) -->
+    <!-- tool plate - a disc about x that ends at the flange face (x = 0.080) -->
     <xacro:lfd_arm_link name="${prefix}link_6_t" use_meshes="${use_meshes}"
         visual_mesh="${gp8_mesh_dir}/visual/gp8_link_6_t.stl"
         collision_mesh="${gp8_mesh_dir}/collision/gp8_link_6_t.stl"
@@ -163,20 +163,20 @@
       <limit lower="-6.2944" upper="6.2944" effort="22.54" velocity="17.4845"/>
     </joint>
 
-    <!-- flange: x out of the tool plate, same orientation as link_6_t -->
+    <!-- flange - x out of the tool plate, same orientation as link_6_t -->
     <joint name="${prefix}joint_6_t-flange" type="fixed">
       <parent link="${prefix}link_6_t"/>
       <child link="${prefix}flange"/>
       <origin xyz="0.080 0 0" rpy="0 0 0"/>
     </joint>
-    <!-- tool0: z out of the tool plate; same pose w.r.t. link_6_t as in the support package -->
+    <!-- tool0 - z out of the tool plate; same pose w.r.t. link_6_t as in the support package -->
     <joint name="${prefix}flange-tool0" type="fixed">
       <parent link="${prefix}flange"/>
       <child link="${prefix}tool0"/>
       <origin xyz="0 0 0" rpy="3.1415926 -1.570796 0"/>
     </joint>
 
-    <!-- base: the controller's robot frame, 0.330 above base_link (height of the joint_2_l axis) -->
+    <!-- base - the controller's robot frame, 0.330 above base_link (height of the joint_2_l axis) -->
     <joint name="${prefix}base_link-base" type="fixed">
       <parent link="${prefix}base_link"/>
       <child link="${prefix}base"/>

@@ -1,15 +1,15 @@
 <?xml version="1.0"?>
 <!--
   The use-case two-finger parallel gripper (appendix B of the thesis), as a
-  macro: lfd_two_finger_gripper(prefix, parent, xyz:='0 0 0', rpy:='0 pi/2 0').
+  macro - lfd_two_finger_gripper(prefix, parent, xyz:='0 0 0', rpy:='0 pi/2 0').
 
-  Mounting: xyz and rpy place gripper_base in 'parent'. The defaults suit a
+  Mounting - xyz and rpy place gripper_base in 'parent'. The defaults suit a
   ROS-I 'flange' (x out of the tool plate), as in the gp8 and irb1600 cells.
   On the ROS-I 'tool0' (z out of the tool plate, every support package has it)
-  mount with rpy="0 0 0": gripper_base then coincides with tool0 (approach
+  mount with rpy="0 0 0" - gripper_base then coincides with tool0 (approach
   along tool0's z, closing along its y). Where tool0 is the flange turned by
   pi/2 about y (ABB, KUKA, GP8) both mounts give the same gripper pose; other
-  arms turn tool0 about z as well (Fanuc: rpy pi -pi/2 0 from the flange), and
+  arms turn tool0 about z as well (Fanuc - rpy pi -pi/2 0 from the flange), and
   some have no flange at all (IRB 2400, GP8 support package). Generated cells
   (generate_cell) mount on tool0.
 
@@ -31,7 +31,7 @@
       q = (0.0095, -0.0095) -> 0.049  (max_finger_width, fully open)
     each finger is gripper_finger_width (0.006) thick along y.
 
-  Note on postures: appendix B lists pregrasp_posture [0.04, -0.04]; those values
+  Note on postures - appendix B lists pregrasp_posture [0.04, -0.04]; those values
   are not metres of travel for this gripper (0.04 per finger would open it to
   0.110).  The cells' grasp_data.yaml therefore use [0.0095, -0.0095], which is
   exactly the fully open joint state, so joint values and widths agree.
@@ -53,7 +53,7 @@
   <xacro:property name="lfd_grip_finger_effort" value="20.0"/>
   <xacro:property name="lfd_grip_finger_velocity" value="0.1"/>
 
-  <!-- side: +1 for the left finger, -1 for the right one -->
+  <!-- side - +1 for the left finger, -1 for the right one -->
   <xacro:macro name="lfd_gripper_finger" params="name side">
     <link name="${name}">
       <visual>

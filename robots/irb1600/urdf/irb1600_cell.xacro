@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
-<!-- Cell 'irb1600': ABB IRB 1600-6/1.2 with the use-case two-finger gripper on its flange. -->
+<!-- Cell 'irb1600' - ABB IRB 1600-6/1.2 with the use-case two-finger gripper on its flange. -->
 <robot name="irb1600_cell" xmlns:xacro="http://ros.org/wiki/xacro">
-  <!-- true: arm links use the abb_irb1600_support meshes; false: primitives only -->
+  <!-- true - arm links use the abb_irb1600_support meshes; false - primitives only -->
   <xacro:arg name="use_meshes" default="false"/>
 
   <xacro:include filename="$(find lfd_robots)/irb1600/urdf/irb1600_macro.xacro"/>

@@ -6,7 +6,7 @@
   flange and tool0 frames) follow the ROS-Industrial package
   abb_irb1600_support (irb1600_6_12).
 
-  Geometry: by default one primitive per link, sized from the bounding box of
+  Geometry - by default one primitive per link, sized from the bounding box of
   the support package's collision mesh plus about 5 mm; base_link, link_1 and
   link_3 are the convex hulls of their collision meshes padded by 5 mm (the
   base's kept above its mounting plane; meshes/collision/*_hull.stl, made by
@@ -62,7 +62,7 @@
       </primitive>
     </xacro:lfd_arm_link>
 
-    <!-- forearm: the body (the mesh up to x = 0.259, as a padded hull), and around the joint_5 axis a cylinder holding the fork
+    <!-- forearm - the body (the mesh up to x = 0.259, as a padded hull), and around the joint_5 axis a cylinder holding the fork
          (every part of the fork lies within 56 mm of that axis), so the tool turns past
          it at any joint_5 angle; the visual is one box -->
     <link name="${prefix}link_4">
@@ -94,7 +94,7 @@
       </xacro:unless>
     </link>
 
-    <!-- wrist: a cylinder along the joint_5 axis (y) -->
+    <!-- wrist - a cylinder along the joint_5 axis (y) -->
     <xacro:lfd_arm_link name="${prefix}link_5" use_meshes="${use_meshes}"
         visual_mesh="${irb1600_mesh_dir}/irb1600/visual/link_5.stl"
         collision_mesh="${irb1600_mesh_dir}/irb1600/collision/link_5.stl"
@@ -105,7 +105,7 @@
       </primitive>
     </xacro:lfd_arm_link>
 
-    <!-- tool plate: a cylinder along x that ends at the flange (x = 0) -->
+    <!-- tool plate - a cylinder along x that ends at the flange (x = 0) -->
     <xacro:lfd_arm_link name="${prefix}link_6" use_meshes="${use_meshes}"
         visual_mesh="${irb1600_mesh_dir}/irb1600/visual/link_6.stl"
         collision_mesh="${irb1600_mesh_dir}/irb1600/collision/link_6.stl"
@@ -164,19 +164,19 @@
       <limit lower="-6.9813" upper="6.9813" effort="0" velocity="7.854"/>
     </joint>
 
-    <!-- base: ABB's base frame, coincident with base_link -->
+    <!-- base - ABB's base frame, coincident with base_link -->
     <joint name="${prefix}base_link-base" type="fixed">
       <parent link="${prefix}base_link"/>
       <child link="${prefix}base"/>
       <origin xyz="0 0 0" rpy="0 0 0"/>
     </joint>
-    <!-- flange: x out of the tool plate, at the link_6 origin -->
+    <!-- flange - x out of the tool plate, at the link_6 origin -->
     <joint name="${prefix}joint_6-flange" type="fixed">
       <parent link="${prefix}link_6"/>
       <child link="${prefix}flange"/>
       <origin xyz="0 0 0" rpy="0 0 0"/>
     </joint>
-    <!-- tool0: z out of the tool plate (joint name as in the support package) -->
+    <!-- tool0 - z out of the tool plate (joint name as in the support package) -->
     <joint name="${prefix}link_6-tool0" type="fixed">
       <parent link="${prefix}flange"/>
       <child link="${prefix}tool0"/>
