@@ -128,15 +128,22 @@ def test_manager_writes_the_library_and_keeps_recordings_apart(tmp_path):
         m.start("alpha", *IDENTITY)
     m.finish(b, abort=True)
     assert m.active() == [] and not lib.exists("beta")
-    # restarting an unfinished recording of the same task discards the old one
+    # a second recording of the same task is a recording of its own; the first stays
     c, _ = m.start("gamma", *IDENTITY)
     d, message = m.start("gamma", *IDENTITY)
-    assert "was discarded" in message and [r.recording_id for r in m.active()] == [d]
+    assert f"other recording of 'gamma' in progress ({c}), each kept apart" in message
+    assert [r.recording_id for r in m.active()] == [c, d]
     m.event(d, "grab", "box", *IDENTITY)
     with pytest.raises(RecorderError, match="still held"):
         m.finish(d)
-    assert [r.recording_id for r in m.active()] == [d]           # still open
+    with pytest.raises(RecorderError, match="2 recordings are in progress"):
+        m.event("", "release", "box", *IDENTITY)                  # which one: give the id
+    assert [r.recording_id for r in m.active()] == [c, d]        # still open
     m.finish(d, abort=True)
+    m.finish(c, abort=True)
+    with pytest.raises(RecorderError, match=f"no recording {c} in progress \\(it was aborted"):
+        m.event(c, "grab", "box", *IDENTITY)
+    assert m.view(c)["state"] == "abort"
     assert sorted(os.listdir(tmp_path / "lib")) == ["alpha.events.jsonl", "alpha.mtdf.yaml"]
 
 
@@ -227,3 +234,41 @@ def test_replay_cli(tmp_path):
                          timeout=60)
     assert out.returncode == 1 and out.stdout == ""
     assert "replay: line 2: release of 'blue_box', which was never grabbed" in out.stderr
+
+
+def test_two_recorders_interleaving_moves_of_the_same_task_each_get_their_own(tmp_path):
+    """Two browser tabs with the same task name, moves interleaved: each recording keeps
+    its own keyframes and completes with them (issue 21, item 2)."""
+    lib = TaskLibrary(tmp_path / "lib")
+    m = RecordingManager(lib)
+    a, _ = m.start("web_demo", *IDENTITY, overwrite=True)
+    b, _ = m.start("web_demo", *IDENTITY, overwrite=True)
+    m.event(a, "grab", "blue_box", *IDENTITY)
+    m.event(b, "grab", "red_box", *IDENTITY)
+    m.event(a, "release", "blue_box", (0.1, 0.2, 0.0), (0.0, 0.0, 0.0, 1.0))
+    m.event(b, "release", "red_box", (0.3, 0.4, 0.0), (0.0, 0.0, 0.0, 1.0))
+    m.event(b, "grab", "green_box", *IDENTITY)
+    m.event(b, "release", "green_box", (0.5, 0.6, 0.0), (0.0, 0.0, 0.0, 1.0))
+    view = m.view(a)
+    assert view["state"] == "open" and [k[:2] for k in view["keyframes"]] == [("pick", "blue_box"),
+                                                                              ("place", "blue_box")]
+    _, text_a, _, _ = m.finish(a)
+    _, text_b, _, _ = m.finish(b)
+    ta, tb = mtdf.parse(text_a), mtdf.parse(text_b)
+    assert [(k.type, k.object) for k in ta.keyframes] == [("pick", "blue_box"), ("place", "blue_box")]
+    assert np.allclose(ta.keyframes[1].position, [0.1, 0.2, 0.0])
+    assert [k.object for k in tb.keyframes] == ["red_box", "red_box", "green_box", "green_box"]
+    assert np.allclose(tb.keyframes[3].position, [0.5, 0.6, 0.0])
+    assert lib.fetch("web_demo") == text_b                       # the later completion is the file
+    assert m.view(a)["mtdf"] == text_a and m.view(a)["state"] == "complete"
+    with pytest.raises(RecorderError, match="no recording 'nope' in progress or recently ended"):
+        m.view("nope")
+
+
+def test_at_most_max_recordings_are_open_the_oldest_is_discarded(tmp_path):
+    m = RecordingManager(TaskLibrary(tmp_path / "lib"), max_recordings=3)
+    ids = [m.start("same", *IDENTITY)[0] for _ in range(3)]
+    newest, message = m.start("same", *IDENTITY)
+    assert f"the oldest recording {ids[0]}" in message and "at most 3 at once" in message
+    assert [r.recording_id for r in m.active()] == ids[1:] + [newest]
+    assert m.view(ids[0])["state"] == "abort"

@@ -44,6 +44,10 @@ def ros_pose(position, orientation, unity_frame, field):
     return pose
 
 
+def _ended(finished):
+    return {"complete": "completed", "abort": "aborted"}.get(finished, str(finished))
+
+
 def _canonical(q):
     """The quaternion with w >= 0 (the same rotation)."""
     return tuple(-c for c in q) if q[3] < 0 else tuple(q)
@@ -73,6 +77,7 @@ class Recording:
         self.held_since = -1
         self.released = {}              # object -> index of its last place
         self.finished = None            # "complete" / "abort"
+        self.mtdf = ""                  # the MTDF once completed
         self.events = [event_log.start_event(task_name, origin_position, origin_orientation, self.frame, time)]
         if overwrite:
             self.events[0]["overwrite"] = True
@@ -80,7 +85,7 @@ class Recording:
     # -- events --------------------------------------------------------------------------
     def _check_open(self):
         if self.finished:
-            raise RecorderError(f"the recording of '{self.task_name}' is already {self.finished}d")
+            raise RecorderError(f"the recording of '{self.task_name}' is already {_ended(self.finished)}")
 
     @staticmethod
     def _object(object_id):
@@ -197,7 +202,7 @@ def replay(text, task_name=None):
         kind = e["event"]
         try:
             if rec.finished:
-                raise RecorderError(f"{kind} after the recording was {rec.finished}d")
+                raise RecorderError(f"{kind} after the recording was {_ended(rec.finished)}")
             if kind == "start":
                 raise RecorderError("a second start event")
             if kind in (GRAB, RELEASE):
@@ -220,7 +225,14 @@ def replay(text, task_name=None):
 
 class RecordingManager:
     """The recordings in progress (by id) and the task library they complete into.
-    Thread-safe (the ROS services run concurrently)."""
+    Thread-safe (the ROS services run concurrently).
+
+    Each start is a recording of its own, whatever its task name: two recorders (two
+    browser tabs, two headsets) recording a task of the same name each keep theirs and
+    each completes into the library with its own keyframes (the later completion replaces
+    the earlier file when overwrite is set). At most `max_recordings` are open at once
+    (a start beyond that discards the oldest), and the last `max_recordings` completed or
+    aborted ones are remembered for `view` (a page reloaded after Plan)."""
 
     def __init__(self, library, max_recordings=16, clock=None):
         import time as _time
@@ -228,6 +240,7 @@ class RecordingManager:
         self.max_recordings = max_recordings
         self.clock = clock or _time.time
         self._active = {}               # id -> Recording, in start order
+        self._ended = {}                # id -> Recording, completed or aborted, oldest first
         self._lock = threading.Lock()
 
     def start(self, task_name, position, orientation, unity_frame=False, overwrite=False):
@@ -238,24 +251,38 @@ class RecordingManager:
                 raise RecorderError(f"a task named '{rec.task_name}' is already in the library "
                                     f"(set overwrite to replace it)")
             notes = []
-            for rid, other in list(self._active.items()):
-                if other.task_name == rec.task_name:
-                    del self._active[rid]
-                    notes.append(f"the unfinished recording {rid} of the same task ({other.summary()}) "
-                                 f"was discarded")
+            same = [rid for rid, other in self._active.items() if other.task_name == rec.task_name]
+            if same:
+                notes.append(f"{len(same)} other recording{'s' if len(same) > 1 else ''} of '{rec.task_name}' "
+                             f"in progress ({', '.join(same)}), each kept apart")
             while len(self._active) >= self.max_recordings:
                 rid = next(iter(self._active))
-                notes.append(f"the oldest recording {rid} ({self._active.pop(rid).summary()}) was discarded")
+                old = self._active.pop(rid)
+                old.abort()
+                self._remember(old)
+                notes.append(f"the oldest recording {rid} ({old.summary()}) was discarded "
+                             f"(at most {self.max_recordings} at once)")
             rid = secrets.token_hex(4)
+            while rid in self._active or rid in self._ended:
+                rid = secrets.token_hex(4)
             rec.recording_id = rid
             self._active[rid] = rec
         text = f"recording {rid} of '{rec.task_name}' started ({rec.frame} frame)"
         return rid, "; ".join([text] + notes)
 
+    def _remember(self, rec):
+        self._ended[rec.recording_id] = rec
+        while len(self._ended) > self.max_recordings:
+            del self._ended[next(iter(self._ended))]
+
     def _get(self, recording_id):
         if recording_id:
             rec = self._active.get(recording_id)
             if rec is None:
+                ended = self._ended.get(recording_id)
+                if ended is not None:
+                    raise RecorderError(f"no recording {recording_id} in progress (it was "
+                                        f"{_ended(ended.finished)}: {ended.summary()})")
                 raise RecorderError(f"no recording {recording_id} in progress")
             return rec
         if not self._active:
@@ -285,6 +312,7 @@ class RecordingManager:
             if abort:
                 rec.abort()
                 del self._active[rec.recording_id]
+                self._remember(rec)
                 return rec, "", "", f"recording {rec.recording_id} of '{rec.task_name}' aborted"
             text = rec.mtdf_text()
             rec.complete(self.clock())
@@ -295,7 +323,24 @@ class RecordingManager:
                 rec.events.pop()
                 raise RecorderError(f"cannot store '{rec.task_name}': {exc}") from None
             del self._active[rec.recording_id]
+            rec.mtdf = text
+            self._remember(rec)
         return rec, text, path, f"'{rec.task_name}' recorded: {len(rec.keyframes)} keyframes, written to {path}"
+
+    def view(self, recording_id):
+        """A copy of what recording `recording_id` holds, in progress or recently ended:
+        dict with id, task_name, frame, origin (Pose, ROS axes), state ("open",
+        "complete", "abort"), holding, keyframes [(type, object, place Pose or None)],
+        events (the event log's dicts) and mtdf (the completed MTDF, or "")."""
+        with self._lock:
+            rec = self._active.get(recording_id) or self._ended.get(recording_id)
+            if rec is None:
+                raise RecorderError(f"no recording {recording_id!r} in progress or recently ended "
+                                    f"(the last {self.max_recordings} are kept)")
+            return {"id": rec.recording_id, "task_name": rec.task_name, "frame": rec.frame, "origin": rec.origin,
+                    "state": rec.finished or "open", "holding": rec.holding,
+                    "keyframes": [(k.type, k.object, k.place) for k in rec.keyframes],
+                    "events": [dict(e) for e in rec.events], "mtdf": rec.mtdf}
 
     def active(self):
         with self._lock:
