@@ -9,8 +9,9 @@ simulated robot and the recording services of a TCP bridge.
   recorder profile (granted with ~profile:=operator), a robot-state topic to publish on,
   a topic outside the subscribe list, a service to provide; the connection keeps serving;
 - limits: a frame over ~max_frame_bytes closes that connection (1009) and others keep
-  working; ~max_clients; the token (query parameter, Authorization header, first auth op);
-  browser origins; loopback by default.
+  working; ~max_clients; the token (query parameter, Authorization header; none, a wrong
+  one or the cookie alone: 401 at the handshake); browser origins (exact), the Host header;
+  loopback by default.
 """
 import json
 import time
@@ -239,7 +240,7 @@ def test_max_clients(cell):
 
 
 def test_token(cell):
-    from websockets.exceptions import ConnectionClosed
+    from websockets.exceptions import InvalidStatus
     # query parameter (roslibpy takes the URL as it is)
     with Client(url(cell, "token", "?token=s3cret")) as c:
         res = roslibpy.Service(c.ros, "/gp8/get_robot_info", "industrial_msgs/GetRobotInfo").call(
@@ -249,29 +250,35 @@ def test_token(cell):
     with raw(cell, "token", additional_headers={"Authorization": "Bearer s3cret"}) as ws:
         ws.send(json.dumps({"op": "call_service", "id": "h", "service": "/gp8/get_robot_info"}))
         assert json.loads(ws.recv(timeout=10))["result"] is True
-    # a first auth op
-    with raw(cell, "token") as ws:
-        ws.send(json.dumps({"op": "auth", "token": "s3cret"}))
-        ws.send(json.dumps({"op": "call_service", "id": "a", "service": "/gp8/get_robot_info"}))
-        assert json.loads(ws.recv(timeout=10))["result"] is True
-    # wrong or none: one status, then closed
-    for first in ({"op": "auth", "token": "guess"}, {"op": "call_service", "service": "/gp8/get_robot_info"}):
-        with raw(cell, "token", "?token=wrong") as ws:
-            ws.send(json.dumps(first))
-            assert "authentication failed" in json.loads(ws.recv(timeout=10))["msg"]
-            with pytest.raises(ConnectionClosed):
-                ws.recv(timeout=10)
+    # wrong, none, or only the cookie without the twin's own Origin: refused at the handshake
+    for query, headers in (("?token=wrong", {}), ("", {}), ("", {"Cookie": "lfd_token=s3cret"}),
+                           ("", {"Authorization": "Bearer guess"})):
+        with pytest.raises(InvalidStatus) as refused:
+            raw(cell, "token", query, additional_headers=headers)
+        assert refused.value.response.status_code == 401, (query, headers)
+        assert b"token" in refused.value.response.body
 
 
-def test_origins_and_loopback(cell):
+def test_origins_hosts_and_loopback(cell):
     from websockets.exceptions import InvalidStatus
-    with pytest.raises(InvalidStatus) as refused:
-        raw(cell, "recorder", origin="http://evil.example")
-    assert refused.value.response.status_code == 403
-    with raw(cell, "recorder", origin="http://localhost:8000") as ws:       # a local page
-        ws.send(json.dumps({"op": "call_service", "id": "o", "service": "/gp8/get_robot_info"}))
-        assert json.loads(ws.recv(timeout=10))["result"] is True
     port = cell["ports"]["recorder"]
+    for origin in ("http://evil.example", "http://localhost:8000", f"http://127.0.0.1:{port + 1}",
+                   f"http://127.0.0.1.evil.example:{port}", f"http://127.0.0.2:{port}", "null"):
+        with pytest.raises(InvalidStatus) as refused:
+            raw(cell, "recorder", origin=origin)
+        assert refused.value.response.status_code == 403, origin
+    # the server's own origin (a page it served) and clients without Origin are accepted
+    for origin in (f"http://127.0.0.1:{port}", None):
+        with raw(cell, "recorder", origin=origin) as ws:
+            ws.send(json.dumps({"op": "call_service", "id": "o", "service": "/gp8/get_robot_info"}))
+            assert json.loads(ws.recv(timeout=10))["result"] is True
+    # a Host the server does not serve (DNS rebinding) is refused, also without Origin
+    from websockets.sync.client import connect
+    with pytest.raises(InvalidStatus) as refused:
+        connect(f"ws://127.0.0.1.evil.example:{port}/", open_timeout=10,
+                sock=__import__("socket").create_connection(("127.0.0.1", port)))
+    assert refused.value.response.status_code == 403
+    assert b"is not served here" in refused.value.response.body
     listening = [ln.split()[1] for ln in open("/proc/net/tcp").read().splitlines()[1:]
                  if ln.split()[3] == "0A" and int(ln.split()[1].split(":")[1], 16) == port]
     assert listening == ["0100007F:%04X" % port], listening     # 127.0.0.1 only, by default

@@ -6,12 +6,12 @@ clients work unchanged, with the TCP bridge's least-privilege model and limits:
   the right and the name (a refused call gets its `service_response` with result false
   and the reason as `values`), and the connection stays open;
 - binding: 127.0.0.1 unless the caller (the node's private ~host) says otherwise;
-- token (optional): `?token=` in the URL, an `Authorization: Bearer` header, the
-  `lfd_token` cookie that the web twin's page sets, or a first op
-  `{"op": "auth", "token": "..."}` within `auth_timeout`;
-- origins: a browser page may connect only from this server's own origin, a loopback
-  origin, or one of `allowed_origins` (no cross-site WebSocket hijacking from a web page
-  the user happens to visit); clients without an Origin header (roslibpy) are not affected;
+- who may connect (lfd_bridge.web_access): the Host header must name this server (DNS
+  rebinding), a browser page only from this server's own origin (exactly: scheme, host,
+  port) or one of `allowed_origins`; with a token, a WebSocket without it (`?token=`, an
+  `Authorization: Bearer` header, or the web twin's cookie from the twin's own page only)
+  is refused at the handshake with 401; clients without an Origin header (roslibpy,
+  roslibjs in node.js) are not browser pages;
 - limits: `max_frame_bytes` per message (a longer frame closes the connection with
   1009, by the WebSocket library, before its payload is buffered), a per-client and a
   total cap on what the bridge holds for clients (lfd_bridge.memory: a message being
@@ -27,7 +27,6 @@ The WebSocket framing is the `websockets` library (sync server, one thread per
 connection); this module is the protocol and the ROS side (rospy).
 """
 import concurrent.futures
-import hmac
 import io
 import json
 import threading
@@ -44,10 +43,10 @@ from .allowlist import AllowList
 from .memory import ALLOWANCE, BufferFull, MemoryBudget
 from .send_queue import QueueOverflow, SendQueue
 from .tcpros import ServiceCallError, ServiceCaller
+from .web_access import TOKEN_COOKIE, AccessPolicy  # noqa: F401 - TOKEN_COOKIE for web_twin
 
 MiB = 1024 * 1024
 LEVELS = ("info", "warning", "error", "none")
-TOKEN_COOKIE = "lfd_token"
 
 
 @dataclass
@@ -57,6 +56,7 @@ class RosbridgeConfig:
     token: str = ""
     allow: AllowList = field(default_factory=AllowList.profile_named)
     allowed_origins: list = field(default_factory=list)   # extra origins ("*" = any)
+    allowed_hosts: list = field(default_factory=list)     # extra Host names ("name" or "name:port")
     max_frame_bytes: int = 16 * MiB
     max_client_buffer_bytes: int = 128 * MiB
     max_total_buffer_bytes: int = 256 * MiB
@@ -96,14 +96,6 @@ REPEAT_S = 5.0
 
 def _dumps(obj):
     return json.dumps(obj, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
-
-
-def _is_loopback_origin(origin):
-    try:
-        host = urllib.parse.urlsplit(origin).hostname or ""
-    except ValueError:
-        return False
-    return host in ("localhost", "127.0.0.1", "::1") or host.startswith("127.")
 
 
 # -- the ROS side, shared by all sessions ------------------------------------------------------
@@ -217,11 +209,42 @@ class Hub:
                 self.publishers.pop(resolved, None)
                 pub = None
             if pub is None:
+                self._check_master_type(resolved, cls)
                 ros_pub = rospy.Publisher(resolved, cls, queue_size=max(1, int(queue_size or 100)),
                                           latch=bool(latch), tcp_nodelay=True)
                 pub = self.publishers[resolved] = _Publisher(ros_pub, cls, latch)
             pub.users.setdefault(session, set()).add(adv_id)
             return pub
+
+    def _check_master_type(self, resolved, cls):
+        """Refuse a type other than the one the topic has on the master while another node
+        publishes or subscribes to it (rosbridge_suite's TypeConflictException): a second
+        publisher would overwrite the master's type for every other client."""
+        topic = self.topics.get(resolved)
+        if topic is not None and topic.cls._md5sum != cls._md5sum:
+            raise ProtocolError(f"advertise {resolved}: this bridge subscribes to it as {topic.cls._type}; "
+                                f"cannot advertise it as {cls._type}")
+        try:
+            master = rosgraph.Master(rospy.get_name())
+            types = dict(master.getTopicTypes())
+            pubs, subs, _ = master.getSystemState()
+        except Exception:   # noqa: BLE001 - no master: rospy will fail on its own
+            return
+        known = types.get(resolved)
+        me = rospy.get_name()
+        users = [n for t, nodes in pubs if t == resolved for n in nodes if n != me]
+        users += [n for t, nodes in subs if t == resolved for n in nodes if n != me]
+        if not known or known == "*" or not users:
+            return
+        if known == cls._type:
+            return
+        try:
+            same = T.resolve_message(known).cls._md5sum == cls._md5sum
+        except T.UnknownType:
+            same = False
+        if not same:
+            raise ProtocolError(f"advertise {resolved}: the topic already has type {known} "
+                                f"(used by {', '.join(sorted(set(users))[:3])}); cannot advertise it as {cls._type}")
 
     def publisher(self, session, resolved):
         with self._lock:
@@ -338,7 +361,7 @@ class _ServiceTypes:
 
 # -- one client ----------------------------------------------------------------------------------
 class Session:
-    def __init__(self, server, ws, number, authenticated):
+    def __init__(self, server, ws, number):
         self.server, self.ws = server, ws
         self.config = server.config
         self.allow = server.config.allow
@@ -347,7 +370,6 @@ class Session:
         self.name = f"rosbridge client {number} ({addr[0]}:{addr[1]})"
         self.account = server.memory.account(self.config.max_client_buffer_bytes, self.name)
         self.queue = SendQueue(self.config.send_queue_messages, self.config.send_queue_bytes, account=self.account)
-        self.authenticated = authenticated
         self.level = "error"
         self.subscriptions = {}     # client topic -> resolved
         self.advertised = {}        # client topic -> resolved
@@ -400,8 +422,6 @@ class Session:
         writer = threading.Thread(target=self._writer, daemon=True, name="rosbridge-writer")
         writer.start()
         try:
-            if not self.authenticated and not self._authenticate():
-                return
             for message in self.ws:
                 if isinstance(message, bytes):
                     self.status("error", "binary frames are not supported (JSON text frames only)")
@@ -413,32 +433,6 @@ class Session:
         finally:
             self.close()
             writer.join(2.0)
-
-    def _authenticate(self):
-        try:
-            first = self.ws.recv(timeout=self.config.auth_timeout)
-        except TimeoutError:
-            self._refuse_auth("no token within %g s" % self.config.auth_timeout)
-            return False
-        try:
-            op = json.loads(first)
-        except (ValueError, TypeError):
-            op = None
-        token = op.get("token") if isinstance(op, dict) and op.get("op") == "auth" else None
-        if isinstance(token, str) and hmac.compare_digest(token.encode(), self.config.token.encode()):
-            self.authenticated = True
-            return True
-        self._refuse_auth("the first op must be {\"op\": \"auth\", \"token\": ...} with the bridge's token "
-                          "(or give ?token= in the URL)")
-        return False
-
-    def _refuse_auth(self, why):
-        self.server.log.warn(f"{self.name}: refused: {why}")
-        try:
-            self.ws.send(_dumps({"op": "status", "level": "error", "msg": f"authentication failed: {why}"}))
-            self.ws.close(1008, "authentication failed")
-        except Exception:   # noqa: BLE001
-            pass
 
     def _handle_text(self, text):
         size = len(text)
@@ -498,7 +492,7 @@ class Session:
 
     # ops
     def _op_auth(self, op):
-        pass        # already authenticated (or no token needed)
+        pass        # the token is checked at the handshake (a WebSocket without it got 401)
 
     def _op_set_level(self, op):
         level = op.get("level")
@@ -659,10 +653,14 @@ class Session:
             event, answer = threading.Event(), []
             self.pending[call_id] = (event, answer)
         try:
+            if self._closed.is_set():
+                raise rospy.ServiceException(f"{self.name} has disconnected")
             self._put({"op": "call_service", "id": call_id, "service": resolved, "args": rj.to_json(request)})
             if not event.wait(self.config.client_service_timeout):
                 raise rospy.ServiceException(f"{self.name} did not answer {resolved} within "
                                              f"{self.config.client_service_timeout:g} s")
+            if not answer:          # woken by close(): the client went away while serving it
+                raise rospy.ServiceException(f"{self.name} disconnected before answering {resolved}")
             op = answer[0]
             if op.get("result") is False:
                 raise rospy.ServiceException(f"{self.name}: {op.get('values')}")
@@ -742,7 +740,9 @@ class RosbridgeServer:
         self._pool = concurrent.futures.ThreadPoolExecutor(config.workers, thread_name_prefix="rosbridge-call")
         self._topic_types = {}
         self._topic_types_at = 0.0
+        self._refusals = {}
         self.address = None
+        self.access = None
 
     # helpers
     def submit(self, fn, *args):
@@ -761,44 +761,33 @@ class RosbridgeServer:
                 pass
         return self._topic_types.get(resolved)
 
-    def token_given(self, request):
-        """The token from the query, an Authorization header or the page's cookie."""
-        query = urllib.parse.parse_qs(urllib.parse.urlsplit(request.path).query)
-        given = [v for v in query.get("token", [])]
-        auth = request.headers.get("Authorization", "")
-        if auth.lower().startswith("bearer "):
-            given.append(auth[7:].strip())
-        for part in request.headers.get("Cookie", "").split(";"):
-            key, _, value = part.strip().partition("=")
-            if key == TOKEN_COOKIE:
-                given.append(urllib.parse.unquote(value))
-        secret = self.config.token.encode()
-        return any(hmac.compare_digest(g.encode(), secret) for g in given)
-
-    def origin_allowed(self, request):
-        origin = request.headers.get("Origin")
-        if origin is None:
-            return True
-        allowed = self.config.allowed_origins
-        if "*" in allowed or origin in allowed:
-            return True
-        host = request.headers.get("Host", "")
-        try:
-            parts = urllib.parse.urlsplit(origin)
-        except ValueError:
-            return False
-        if parts.netloc and parts.netloc == host:
-            return True                 # the page this server served
-        return _is_loopback_origin(origin)
-
     # websockets hooks
+    def _refusal_log(self, key, text):
+        """A refused request, logged at most once per 5 s per key (bounded)."""
+        now = time.monotonic()
+        with self._lock:
+            if len(self._refusals) > 256:
+                self._refusals.clear()
+            last = self._refusals.get(key)
+            if last is not None and now - last < REPEAT_S:
+                return
+            self._refusals[key] = now
+        self.log.warn(text)
+
     def _process_request(self, connection, request):
-        upgrade = "websocket" in request.headers.get("Upgrade", "").lower()
-        connection.lfd_authenticated = not self.config.token or self.token_given(request)
+        upgrade = "websocket" in ",".join(request.headers.get_all("Upgrade")).lower()
+        refused = self.access.check(request.path, request.headers, upgrade)
+        if refused is not None:
+            status, text = refused
+            what = "WebSocket" if upgrade else f"HTTP {urllib.parse.urlsplit(request.path).path[:80]}"
+            self._refusal_log((status, str(request.headers.get_all("Host"))[:200],
+                               str(request.headers.get_all("Origin"))[:200], upgrade),
+                              f"refused a {what} request ({status}): {text}")
+            return http_response(status, text)
         if not upgrade:
             if self.http_handler is not None:
                 try:
-                    response = self.http_handler(request, connection.lfd_authenticated)
+                    response = self.http_handler(request, True)
                 except Exception as exc:    # noqa: BLE001 - never let a page request kill the server
                     self.log.error(f"http {request.path}: {exc}")
                     response = http_response(500, f"error: {exc}")
@@ -807,10 +796,6 @@ class RosbridgeServer:
                 return http_response(404, "not found")
             return http_response(426, "this is a rosbridge v2 WebSocket endpoint: connect with roslibjs, "
                                       "roslibpy or ROS# (ws://host:port)", extra={"Upgrade": "websocket"})
-        if not self.origin_allowed(request):
-            self.log.warn(f"refused a WebSocket from origin {request.headers.get('Origin')} "
-                          f"(~allowed_origins adds origins)")
-            return http_response(403, "origin not allowed (the bridge's ~allowed_origins)")
         with self._lock:
             full = len(self.sessions) >= self.config.max_clients
         if full:
@@ -827,7 +812,7 @@ class RosbridgeServer:
         if full:
             ws.close(1013, f"at most {self.config.max_clients} clients")
             return
-        session = Session(self, ws, self._count, getattr(ws, "lfd_authenticated", not self.config.token))
+        session = Session(self, ws, self._count)
         with self._lock:
             self.sessions.add(session)
         self.log.info(f"{session.name} connected")
@@ -853,6 +838,8 @@ class RosbridgeServer:
                              ping_interval=self.config.ping_interval or None, ping_timeout=20,
                              server_header="lfd_bridge rosbridge", logger=quiet)
         self.address = self._server.socket.getsockname()[:2]
+        self.access = AccessPolicy(self.config.host, self.address[1], self.config.token,
+                                   self.config.allowed_hosts, self.config.allowed_origins)
         self._thread = threading.Thread(target=self._server.serve_forever, daemon=True, name="rosbridge-accept")
         self._thread.start()
         return self

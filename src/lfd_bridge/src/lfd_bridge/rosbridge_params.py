@@ -2,12 +2,67 @@
 the same rights parameters as tcp_bridge_node (~profile, ~subscribe ..., ~extra_...), the
 listen address from the private ~host only, and the limits."""
 import ipaddress
+import re
 import socket
+import sys
 
 import rospy
 
 from .allowlist import PROFILES, RIGHTS, AllowList
 from .rosbridge import RosbridgeConfig
+from .web_access import AccessError, AccessPolicy
+
+_PRIVATE_ARG = re.compile(r"_([A-Za-z][A-Za-z0-9_/]*):=(.*)\Z", re.S)
+
+
+def _null_path(value, path=""):
+    """Where a YAML value holds a null (the parameter server has none), else None."""
+    if value is None:
+        return path or "the value"
+    if isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            found = _null_path(v, f"{path}[{i}]")
+            if found:
+                return found
+    if isinstance(value, dict):
+        for k, v in value.items():
+            found = _null_path(v, f"{path}.{k}" if path else str(k))
+            if found:
+                return found
+    return None
+
+
+def check_private_args(argv=None):
+    """Before rospy.init_node: a `_name:=value` argument whose YAML holds a null would make
+    rospy's parameter upload fail with a traceback (XML-RPC has no null). Say which
+    argument and what to write instead; returns the error text (None when fine)."""
+    import yaml
+    for arg in (sys.argv if argv is None else argv)[1:]:
+        m = _PRIVATE_ARG.match(arg)
+        if not m:
+            continue
+        try:
+            value = yaml.safe_load(m.group(2))
+        except yaml.YAMLError as exc:
+            return f"~{m.group(1)}: {m.group(2)!r} is not YAML: {exc}"
+        where = _null_path(value)
+        if where:
+            hint = ""
+            if m.group(1) == "allowed_origins":
+                hint = (" (to allow pages whose Origin is the text \"null\", file:// pages and sandboxed "
+                        "frames, write it quoted: _allowed_origins:='[\"null\"]'; any web site can make such "
+                        "a page, so that is close to \"*\")")
+            return (f"~{m.group(1)}:={m.group(2)}: {where} is YAML null (an empty value), which a ROS "
+                    f"parameter cannot hold{hint}")
+    return None
+
+
+def exit_on_bad_args(argv=None):
+    """check_private_args, and exit with status 2 and the reason on stderr."""
+    problem = check_private_args(argv)
+    if problem:
+        sys.stderr.write(f"{(argv or sys.argv)[0].rsplit('/', 1)[-1]}: {problem}\n")
+        raise SystemExit(2)
 
 
 def param(name, default):
@@ -56,14 +111,34 @@ def is_loopback(host):
         return False
 
 
+def access_lists():
+    """~allowed_origins and ~allowed_hosts, checked (an entry that is not one exits with
+    the reason); warns about origins that let any site in."""
+    origins = as_list(param("allowed_origins", []), "allowed_origins") or []
+    hosts = as_list(param("allowed_hosts", []), "allowed_hosts") or []
+    try:
+        AccessPolicy("127.0.0.1", 1, allowed_hosts=hosts, allowed_origins=origins)
+    except AccessError as exc:
+        raise SystemExit(str(exc)) from None
+    if "*" in origins:
+        rospy.logwarn("~allowed_origins has \"*\": a page of any web site this machine's browsers open may "
+                      "connect (with the token, if one is set)")
+    if "null" in origins:
+        rospy.logwarn("~allowed_origins has \"null\": file:// pages and sandboxed frames of any web site "
+                      "send that origin")
+    return origins, hosts
+
+
 def config_from_params(default_port):
     d = RosbridgeConfig()
+    origins, hosts = access_lists()
     return RosbridgeConfig(
         host=listen_host(),
         port=int(param("port", default_port)),
         token=str(param("token", "")),
         allow=allow_list_from_params(),
-        allowed_origins=as_list(param("allowed_origins", []), "allowed_origins"),
+        allowed_origins=origins,
+        allowed_hosts=hosts,
         max_frame_bytes=int(param("max_frame_bytes", d.max_frame_bytes)),
         max_client_buffer_bytes=int(param("max_client_buffer_bytes", d.max_client_buffer_bytes)),
         max_total_buffer_bytes=int(param("max_total_buffer_bytes", d.max_total_buffer_bytes)),

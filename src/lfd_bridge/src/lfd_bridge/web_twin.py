@@ -10,8 +10,10 @@ it names; WebSocket upgrades on the same port are the rosbridge protocol.
     /package/<pkg>/<path>  a mesh of the URDF's package:// URLs (only those, and image
                            files beside them: no other file of any package is served)
 
-With a token set, every request must carry it (?token= or the cookie the page sets);
-without it the page answers 401 with what to add to the URL.
+Before a request gets here, the server checked its Host, Origin and token
+(lfd_bridge.web_access): with a token set, every request must carry it (?token= or the
+cookie the page sets); without it the answer is 401 with what to add to the URL. The page
+may not be framed by other pages (frame-ancestors 'none'), and it sends no Referer.
 """
 import json
 import mimetypes
@@ -102,7 +104,9 @@ class WebTwinHttp:
                                    f"SameSite=Strict")
         if path in ("/", "/index.html"):
             full = inside(self.web_root, "index.html")
-            return http_response(200, full.read_bytes(), TYPES[".html"], extra)
+            page = {"Content-Security-Policy": "frame-ancestors 'none'", "X-Frame-Options": "DENY",
+                    "Referrer-Policy": "no-referrer"}
+            return http_response(200, full.read_bytes(), TYPES[".html"], {**extra, **page})
         if path == "/config.json":
             cfg = self.config() if callable(self.config) else self.config
             return http_response(200, json.dumps(cfg), TYPES[".json"], extra)
