@@ -4,8 +4,21 @@ recorder.py and task_library.py; this module only translates messages.
 Services (in the bridge node's namespace): start_recording, record_event,
 finish_recording, list_tasks, get_task, save_task, delete_task, plan_stored_task.
 Refusals answer success false with a message that says why; nothing raises to the caller.
+
+get_task with the name `recording/<recording_id>` (no task name has a "/") answers what
+that recording holds, in progress or recently ended, so that a page reloaded in the middle
+of a demonstration gets it back: `event_log` is its event log so far, each release line
+with a "check" (release_check.verdict: can the robot do this place, in plain words, with the
+planner's message as the detail), `mtdf` the completed MTDF (empty while in progress) and
+`message` its state (`recording 3fa2b1c0 of 'web_demo': open, 4 keyframes`). The checks
+run when asked for (a recorder that never asks costs the planner nothing), one planner
+call per place not yet checked, each answer kept by the recording's text up to that
+place, so an undo or a reload does not plan it again.
 """
+import collections
 import io
+import json
+import threading
 
 import rospy
 from lfd_msgs.msg import MoveItErrorCodes
@@ -16,12 +29,15 @@ from lfd_msgs.srv import (DeleteTask, DeleteTaskResponse, FinishRecording, Finis
 
 from lfd_task_planner import mtdf
 
-from . import event_log
+from . import event_log, release_check
 from .recorder import GRAB, RELEASE, RecorderError, RecordingManager, ros_pose
 from .task_library import LibraryError
 from .tcpros import ServiceCallError
 
 PLANNER_SERVICE = "compute_motion_plan_from_task"
+RECORDING_PREFIX = "recording/"
+CHECK_PLANNING_TIME = 5.0           # s of planning budget per place check
+CHECK_CACHE = 256                   # verdicts kept (by the task text up to the place)
 
 
 def _pose(msg):
@@ -36,6 +52,9 @@ class RecordingServices:
         self.caller = caller
         self.planner_service = planner_service
         self.planner_timeout = planner_timeout
+        self._checks = collections.OrderedDict()        # (origin, task text) -> verdict
+        self._check_lock = threading.Lock()
+        self._gauge = None
         self.services = [
             rospy.Service("start_recording", StartRecording, self.start_recording),
             rospy.Service("record_event", RecordEvent, self.record_event),
@@ -89,6 +108,90 @@ class RecordingServices:
         rospy.loginfo("%s", message)
         return FinishRecordingResponse(True, message, rec.task_name, text, path)
 
+    # -- a recording as it stands, with the checks of its places -------------------------
+    def get_recording(self, recording_id):
+        try:
+            view = self.manager.view(recording_id)
+        except RecorderError as exc:
+            return GetTaskResponse(False, str(exc), "", "")
+        checks = {}
+        if view["state"] != "abort":
+            for k, (kind, obj, _place) in enumerate(view["keyframes"]):
+                if kind == "place":
+                    checks[k] = self.check_place(view, k)
+        lines, place = [], 0
+        for e in view["events"]:
+            if e["event"] == RELEASE:
+                while place < len(view["keyframes"]) and view["keyframes"][place][0] != "place":
+                    place += 1
+                if place in checks:
+                    e["check"] = checks[place]
+                e["keyframe"] = place
+                place += 1
+            lines.append(json.dumps(e, separators=(", ", ": ")))
+        state = {"open": "in progress", "complete": "completed", "abort": "aborted"}[view["state"]]
+        held = f", holding '{view['holding']}'" if view["holding"] else ""
+        message = (f"recording {view['id']} of '{view['task_name']}': {state}, {len(view['keyframes'])} "
+                   f"keyframes{held}")
+        return GetTaskResponse(True, message, view["mtdf"], "".join(line + "\n" for line in lines))
+
+    def _reach_gauge(self):
+        if self._gauge is None:
+            try:
+                self._gauge = release_check.ReachGauge.from_description(
+                    rospy.get_param("robot_description"), rospy.get_param("robot_description_semantic", ""))
+            except Exception as exc:   # noqa: BLE001 - no or a broken description: no figure
+                rospy.logwarn("release checks: no reach figure (%s)", exc)
+                self._gauge = False
+        return self._gauge or None
+
+    def check_place(self, view, k):
+        """The verdict of the place at keyframe k of a recording view."""
+        kind, obj, place = view["keyframes"][k]
+        if view["frame"] != "ros":
+            return {"keyframe": k, "state": release_check.UNCHECKED, "detail": "",
+                    "text": "not checked: recorded in Unity's frame, not the robot's"}
+        from .recorder import Keyframe, Recording
+        rec = Recording(view["task_name"])
+        rec.keyframes = [Keyframe(t, o, p) for t, o, p in view["keyframes"][:k + 1]]
+        rec.objects = list(dict.fromkeys(o for _, o, _ in view["keyframes"][:k + 1]))
+        try:
+            text = rec.mtdf_text().split("\n", 1)[1]          # without the time-stamped comment
+        except RecorderError as exc:
+            return {"keyframe": k, "state": release_check.UNCHECKED, "detail": str(exc), "text": "not checked"}
+        origin = view["origin"]
+        key = (tuple(origin.position), tuple(origin.orientation), text)
+        with self._check_lock:                  # one check at a time: the planner is shared
+            if key in self._checks:
+                self._checks.move_to_end(key)
+                return dict(self._checks[key], keyframe=k)
+            code, message, failed = self._plan_text(text, origin)
+            world = origin * place
+            result = release_check.verdict(k, obj, code, message, failed, world.position,
+                                           self._reach_gauge())
+            if result["state"] != release_check.UNCHECKED or code == MoveItErrorCodes.SUCCESS:
+                self._checks[key] = result
+                while len(self._checks) > CHECK_CACHE:
+                    self._checks.popitem(last=False)
+        rospy.loginfo("release check of keyframe %d ('%s'): %s%s", k, obj, result["text"],
+                      f" ({message})" if result["state"] != release_check.OK else "")
+        return result
+
+    def _plan_text(self, text, origin):
+        """(error code, message, failed keyframe) of the planner for an MTDF text."""
+        service = rospy.resolve_name(self.planner_service)
+        pose = TaskPlanningRequest().task_origin
+        pose.position.x, pose.position.y, pose.position.z = origin.position
+        pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = origin.orientation
+        buff = io.BytesIO()
+        TaskPlanningRequest(text, pose, CHECK_PLANNING_TIME).serialize(buff)
+        try:
+            body = self.caller.call(service, TaskPlanning._md5sum, buff.getvalue(), 2 * CHECK_PLANNING_TIME + 10)
+            planned = TaskPlanningResponse().deserialize(bytes(body))
+        except ServiceCallError as exc:
+            return MoveItErrorCodes.COMMUNICATION_FAILURE, f"planner {service}: {exc}", -1
+        return planned.error_code.val, planned.message, planned.failed_keyframe
+
     # -- library ---------------------------------------------------------------------------
     def list_tasks(self, _req):
         tasks = self.library.list()
@@ -96,6 +199,8 @@ class RecordingServices:
                                  [t.modified for t in tasks], [r.task_name for r in self.manager.active()])
 
     def get_task(self, req):
+        if req.name.startswith(RECORDING_PREFIX):
+            return self.get_recording(req.name[len(RECORDING_PREFIX):].strip())
         try:
             return GetTaskResponse(True, f"task '{req.name}'", self.library.fetch(req.name),
                                    self.library.event_log(req.name))

@@ -7,6 +7,9 @@ import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { VRButton } from 'three/addons/webxr/VRButton.js';
 import { Robot } from './urdf.js';
 import { Rosbridge } from './rosbridge.js';
+import { Session } from './session.js';
+import { Labels } from './labels.js';
+import { fitView } from './view_fit.js';
 
 const $ = (id) => document.getElementById(id);
 const GRAB = 1, RELEASE = 2;
@@ -20,7 +23,8 @@ const S = {
   held: null,                      // id of the object the recording holds
   drag: null,                      // the pointer or controller carrying it
   events: [],                      // the demonstration: {kind, object, pose, before}
-  recording: { id: '', open: false, chain: Promise.resolve() },
+  recording: { id: '', open: false, live: '', chain: Promise.resolve() },   // live: started, not ended
+  checks: new Map(),               // keyframe index -> verdict of its place (the recording service's check)
   keyframes: [],
   plan: null, preview: null,
   mode: 'demo',                    // demo | preview | execute
@@ -293,17 +297,31 @@ function queue(fn) {
   return run;
 }
 
+function originMsg() {
+  const o = S.config.task_origin;
+  return { position: { x: o.position[0], y: o.position[1], z: o.position[2] },
+           orientation: { x: o.orientation[0], y: o.orientation[1], z: o.orientation[2], w: o.orientation[3] } };
+}
+
+// this tab's recording: one of its own on the recording service, whatever the task name
+// (another tab recording the same task has another); a replaced one is aborted
+async function endLiveRecording() {
+  const live = S.recording.live;
+  S.recording.live = '';
+  if (live) await S.ros.callService('finish_recording', { recording_id: live, abort: true }).catch(() => {});
+}
+
 async function openRecording() {
   if (S.recording.open) return;
-  const o = S.config.task_origin;
+  await endLiveRecording();
   const res = await S.ros.callService('start_recording', {
-    task_name: taskName(), overwrite: true, unity_frame: false,
-    task_origin: { position: { x: o.position[0], y: o.position[1], z: o.position[2] },
-                   orientation: { x: o.orientation[0], y: o.orientation[1], z: o.orientation[2], w: o.orientation[3] } },
+    task_name: taskName(), overwrite: true, unity_frame: false, task_origin: originMsg(),
   });
   if (!res.success) throw new Error(res.message);
   S.recording.id = res.recording_id;
+  S.recording.live = res.recording_id;
   S.recording.open = true;
+  S.session.save({ recording_id: res.recording_id, task_name: taskName() });
   for (const e of S.events) {                        // after an undo or a finished recording
     const r = await recordEvent(e);
     if (!r.success) throw new Error(r.message);
@@ -350,6 +368,7 @@ function release(id, t0) {
     if (!res.success) throw new Error(res.message);
     S.events.push(e);
     addKeyframe(e, res.keyframe_index, t0);
+    checkPlaces();                                  // the verdict follows, a moment later
   }).catch((err) => {
     status(`release of ${id} refused: ${err.message}`, 'error');
     S.held = id;
@@ -364,6 +383,7 @@ function addKeyframe(e, index, t0) {
   li.innerHTML = `<span class="kf-type ${e.kind === 'grab' ? 'pick' : 'place'}">${e.kind === 'grab' ? 'pick' : 'place'}</span>` +
     `<span class="kf-object">${e.object}</span>` +
     (e.kind === 'release' ? `<span class="kf-pose">x${fmt(p.x * 1000)} y${fmt(p.y * 1000)} z${fmt(p.z * 1000)} mm, yaw${fmt(yawDeg(e.pose.q))}°</span>` : '') +
+    (e.kind === 'release' ? '<span class="kf-check pending">checking whether the robot can do this ...</span>' : '') +
     '<span class="kf-stage"></span><span class="kf-message"></span>';
   $('keyframes').appendChild(li);
   const kf = { index, type: e.kind === 'grab' ? 'pick' : 'place', object: e.object,
@@ -376,9 +396,114 @@ function addKeyframe(e, index, t0) {
   }
   S.releasePending = false;
   S.keyframes.push(kf);
+  if (S.checks.has(index)) showCheck(S.checks.get(index));
   $('undo').disabled = false;
   status(`keyframe ${index}: ${kf.type} ${e.object}` + (kf.latency_ms !== undefined ? ` (${kf.latency_ms.toFixed(1)} ms)` : ''));
   invalidatePlan();
+}
+
+// -- the recording service's check of each place: can the robot do it (reach, something
+// under the box, no penetration), in plain words; the planner's message behind a click
+function showCheck(v) {
+  S.checks.set(v.keyframe, v);
+  const li = [...$('keyframes').children].find((x) => Number(x.dataset.index) === v.keyframe);
+  const el = li && li.querySelector('.kf-check');
+  if (!el) return;
+  el.className = `kf-check ${v.state}`;
+  el.textContent = '';
+  const mark = { ok: '✓ ', problem: '✗ ', unchecked: '? ' }[v.state] || '';
+  if (v.detail && v.state !== 'ok') {
+    const d = document.createElement('details');
+    const sum = document.createElement('summary');
+    sum.textContent = mark + v.text;
+    const pre = document.createElement('div');
+    pre.className = 'kf-detail';
+    pre.textContent = v.detail;
+    d.append(sum, pre);
+    el.appendChild(d);
+  } else el.textContent = mark + v.text;
+  li.classList.toggle('problem', v.state === 'problem');
+}
+
+function parseLog(text) {
+  return (text || '').split('\n').filter((l) => l.trim()).map((l) => JSON.parse(l));
+}
+
+let checkSerial = 0;
+async function checkPlaces() {
+  const id = S.recording.id;
+  if (!id || !S.config.can_record) return;
+  const serial = ++checkSerial;
+  try {
+    const res = await S.ros.callService('get_task', { name: `recording/${id}` });
+    if (id !== S.recording.id) return;
+    if (!res.success) {                 // an older recording service: no checks
+      for (const el of $('keyframes').querySelectorAll('.kf-check.pending')) { el.className = 'kf-check unchecked'; el.textContent = `not checked: ${res.message}`; }
+      return;
+    }
+    let last = null;
+    for (const e of parseLog(res.event_log)) {
+      if (e.event === 'release' && e.check && e.keyframe < S.keyframes.length &&
+          S.keyframes[e.keyframe].object === e.object) { showCheck(e.check); last = e.check; }
+    }
+    window.lfdTwin.checks = [...S.checks.values()];
+    if (last && serial === checkSerial && !S.drag && last.keyframe === S.keyframes.length - 1) {
+      if (last.state === 'problem') status(`keyframe ${last.keyframe}: ${last.text}`, 'error');
+      else if (last.state === 'ok') status(`keyframe ${last.keyframe}: ${last.text}`, 'ok');
+    }
+  } catch (err) {
+    console.warn(`check of the places: ${err.message}`);
+  }
+}
+
+// -- a reload: the demonstration in progress comes back from the recording service ----------------
+async function restore() {
+  const saved = S.session.load();
+  if (!saved || !saved.recording_id) return;
+  if (saved.task_name) $('task-name').value = saved.task_name;
+  let res;
+  try {
+    res = await S.ros.callService('get_task', { name: `recording/${saved.recording_id}` });
+  } catch (err) {
+    status(`the demonstration of this tab cannot be restored: ${err.message}`, 'error');
+    return;
+  }
+  if (!res.success) {
+    S.session.clear();
+    status(`the demonstration of this tab is gone from the recording service (${res.message}): demonstrate again`,
+           'error');
+    return;
+  }
+  const log = parseLog(res.event_log);
+  const start = log.find((e) => e.event === 'start');
+  const ended = log.some((e) => e.event === 'abort');
+  if (!start || ended) { S.session.clear(); status('the demonstration of this tab was discarded: demonstrate again', 'error'); return; }
+  const lastGrab = new Map();
+  for (const e of log) {
+    if (e.event !== 'grab' && e.event !== 'release') continue;
+    const pose = fromMsg({ position: { x: e.position[0], y: e.position[1], z: e.position[2] },
+                           orientation: { x: e.orientation[0], y: e.orientation[1], z: e.orientation[2], w: e.orientation[3] } });
+    const ev = { kind: e.event, object: e.object, pose, before: clonePose(e.event === 'grab' ? pose : (lastGrab.get(e.object) || pose)) };
+    if (e.event === 'grab') lastGrab.set(e.object, pose);
+    S.events.push(ev);
+    const o = S.objects.get(e.object);
+    if (o) { o.demoPose = clonePose(pose); placeGroup(o); }
+    addKeyframe(ev, S.keyframes.length);
+    if (e.check) showCheck(e.check);
+  }
+  const open = !log.some((e) => e.event === 'complete');
+  S.recording.id = saved.recording_id;
+  S.recording.open = open;
+  S.recording.live = open ? saved.recording_id : '';
+  const last = S.events[S.events.length - 1];
+  S.held = last && last.kind === 'grab' ? last.object : null;
+  highlight();
+  if (res.mtdf) { $('mtdf').textContent = res.mtdf; window.lfdTwin.mtdf = res.mtdf; }
+  window.lfdTwin.checks = [...S.checks.values()];
+  window.lfdTwin.restored = { recording_id: saved.recording_id, keyframes: S.keyframes.length, open };
+  status(`restored this tab's demonstration from the recording service: ${S.keyframes.length} keyframes` +
+         (open ? '' : ' (planned: Plan plans it again)') + (S.held ? `; holding ${S.held}: drag it to place it` : ''), 'ok');
+  if (open) checkPlaces();
 }
 
 function undo() {
@@ -392,9 +517,11 @@ function undo() {
     o.demoPose = clonePose(e.before);
     placeGroup(o);
     S.held = e.kind === 'release' ? e.object : null;
+    S.checks.delete(S.keyframes.length);
     highlight();
     S.recording.open = false;
     await openRecording();                          // the recording again, without the last event
+    checkPlaces();
     $('undo').disabled = S.events.length === 0;
     status(`undone: ${e.kind === 'grab' ? 'pick' : 'place'} ${e.object}` +
            (S.held ? ` (still holding ${S.held}: drag it to place it)` : ''));
@@ -404,10 +531,11 @@ function undo() {
 
 function resetDemo() {
   return queue(async () => {
-    if (S.recording.open) {
-      await S.ros.callService('finish_recording', { recording_id: S.recording.id, abort: true }).catch(() => {});
-    }
+    await endLiveRecording();
     S.recording.open = false;
+    S.recording.id = '';
+    S.session.clear();
+    S.checks.clear();
     S.events = [];
     S.keyframes = [];
     S.held = null;
@@ -473,8 +601,31 @@ function turn(o, axis, degrees) {
 }
 
 const canvas = renderer.domElement;
+// a press on the view takes the keyboard focus from the panel's fields: keys pressed while
+// dragging act on the held box, never on the task name
 canvas.addEventListener('pointerdown', (ev) => {
-  if (ev.button !== 0 || S.mode !== 'demo' || !S.config?.can_record) return;
+  if (document.activeElement && document.activeElement !== document.body) document.activeElement.blur();
+}, { capture: true });
+
+// after Plan (preview) or an execution that ended, dragging a box goes back to the
+// demonstration; while the robot executes it says why not
+function backToDemo(ev) {
+  if (S.mode === 'demo') return true;
+  if (!pick(ev.clientX, ev.clientY)) return false;            // a drag of the view: stay in the preview
+  if (S.mode === 'execute' && S.exec && !S.exec.done) {
+    status('the robot is executing the plan: wait until it has ended to demonstrate again', 'error');
+    return false;
+  }
+  stopPreview();
+  S.mode = 'demo';
+  status(`demonstrating again: a new recording with the ${S.keyframes.length} keyframes so far ` +
+         '(Reset starts from scratch)');
+  return true;
+}
+
+canvas.addEventListener('pointerdown', (ev) => {
+  if (ev.button !== 0 || !S.config?.can_record) return;
+  if (!backToDemo(ev)) return;
   const hit = pick(ev.clientX, ev.clientY);
   if (!hit) return;
   const o = S.objects.get(hit.id);
@@ -520,18 +671,27 @@ canvas.addEventListener('wheel', (ev) => {
   turn(S.objects.get(S.drag.id), new THREE.Vector3(0, 0, 1), -ev.deltaY * WHEEL_DEG * (ev.shiftKey ? 0.2 : 1));
 }, { passive: false, capture: true });
 
+// while a box is held by the pointer every key goes to it (capture phase, before any field)
 window.addEventListener('keydown', (ev) => {
-  if (ev.target.tagName === 'INPUT') return;
-  if ((ev.ctrlKey || ev.metaKey) && ev.key === 'z') { undo(); ev.preventDefault(); return; }
-  if (!S.drag) return;
-  const o = S.objects.get(S.drag.id);
-  const step = ev.shiftKey ? 1 : 15;
-  const k = ev.key.toLowerCase();
-  if (k === 'q') turn(o, new THREE.Vector3(0, 0, 1), step);
-  else if (k === 'e') turn(o, new THREE.Vector3(0, 0, 1), -step);
-  else if (k === 'r') turn(o, new THREE.Vector3(1, 0, 0), 90);
-  else if (k === 'f') turn(o, new THREE.Vector3(0, 1, 0), 90);
-});
+  if (S.drag) {
+    const o = S.objects.get(S.drag.id);
+    const step = ev.shiftKey ? 1 : 15;
+    const k = ev.key.toLowerCase();
+    if (k === 'q') turn(o, new THREE.Vector3(0, 0, 1), step);
+    else if (k === 'e') turn(o, new THREE.Vector3(0, 0, 1), -step);
+    else if (k === 'r') turn(o, new THREE.Vector3(1, 0, 0), 90);
+    else if (k === 'f') turn(o, new THREE.Vector3(0, 1, 0), 90);
+    else if (ev.key !== 'Shift') return;
+    ev.preventDefault();
+    ev.stopPropagation();
+    return;
+  }
+  if (ev.target.tagName === 'INPUT' || ev.target.tagName === 'SELECT') {
+    if (ev.key === 'Enter' || ev.key === 'Escape') ev.target.blur();
+    return;
+  }
+  if ((ev.ctrlKey || ev.metaKey) && ev.key === 'z') { undo(); ev.preventDefault(); }
+}, { capture: true });
 
 // -- WebXR: a controller's select grabs, carries and turns with the hand, releases ---------------
 function setupXR() {
@@ -610,13 +770,16 @@ async function plan() {
       const res = await S.ros.callService('finish_recording', { recording_id: S.recording.id, abort: false });
       if (!res.success) throw new Error(res.message);
       S.recording.open = false;
+      S.recording.live = '';
       return res.mtdf;
     });
     $('mtdf').textContent = mtdf;
     window.lfdTwin.mtdf = mtdf;
     const t0 = performance.now();
-    const res = await S.ros.callService('plan_stored_task', { name: taskName(), robot: S.config.robot,
-                                                              use_recorded_origin: true, planning_time: 30 });
+    // the MTDF this tab recorded goes to the planner as it is: another tab storing a task
+    // of the same name meanwhile changes nothing here
+    const res = await S.ros.callService(S.config.planner_service || 'compute_motion_plan_from_task',
+                                        { task_description: mtdf, task_origin: originMsg(), planning_time: 20 });
     const wall = (performance.now() - t0) / 1000;
     if (res.error_code.val !== 1) {
       showFailure(res);
@@ -780,11 +943,17 @@ function tickPreview(now) {
 
 // the result of Execute at the top of the panel: the control server's own words (its
 // /rosout line about the command, relayed by the node on ~control_messages)
-function showExecution(text, kind = '') {
+function showExecution(text, kind = '', fraction = null) {
   const el = $('execute-result');
   el.hidden = !text;
   el.textContent = text;
   el.className = kind;
+  if (fraction !== null) {                 // progress while it runs
+    const bar = document.createElement('progress');
+    bar.max = 1;
+    bar.value = fraction;
+    el.appendChild(bar);
+  }
 }
 
 function controlLine(after, timeoutMs) {
@@ -852,14 +1021,62 @@ function tickExecution() {
     for (let j = 0; j < q.length; j++) d = Math.max(d, Math.abs(p[j] - q[j]));
     if (d < bestD) { bestD = d; best = i; }
   }
+  const advanced = best !== ex.index || ex.shown === undefined;
   ex.index = best;
   const label = applyPlayback(pb, S.robot, best, 0, S.joints);
+  if (advanced && !ex.done) {
+    ex.shown = best;
+    const fraction = best / Math.max(1, pb.traj.points.length - 1);
+    showExecution(`Execute: running, ${Math.round(100 * fraction)} % of the plan` + (label ? ` (${label})` : '') +
+                  (ex.message ? `; ${ex.message}` : ''), 'ok', fraction);
+  }
   if (best === pb.traj.points.length - 1 && bestD < 1e-3 && !ex.done) {
     ex.done = true;
     status('executed: the robot reached the end of the plan');
     showExecution('Executed: the robot reached the end of the plan' + (ex.message ? ` (${ex.message})` : ''), 'ok');
   }
   window.lfdTwin.execution = { state: ex.done ? 'done' : 'running', index: best, stage: label, message: ex.message };
+}
+
+// -- the default view: every object in the free part of the view, none hidden by the robot --------
+function objectPoints() {
+  const pts = [];
+  for (const o of S.objects.values()) for (const p of worldPoints(o, displayedPose(o))) pts.push(ros2three(p));
+  return pts;
+}
+
+function hiddenObjects(position) {
+  scene.updateMatrixWorld(true);
+  const hidden = [];
+  const targets = [S.robot.root, ...[...S.objects.values()].map((o) => o.group)];
+  for (const o of S.objects.values()) {
+    if (!o.movable) continue;
+    const c = ros2three(displayedPose(o).p);
+    raycaster.set(position, c.clone().sub(position).normalize());
+    const hit = raycaster.intersectObjects(targets, true).find((h) => h.object.isMesh);
+    let g = hit && hit.object;
+    while (g && g !== o.group) g = g.parent;
+    if (!g) hidden.push(o.id);
+  }
+  return hidden;
+}
+
+function defaultView() {
+  const pts = objectPoints();
+  if (!pts.length) pts.push(ros2three({ x: 0.4, y: 0, z: 0 }), ros2three({ x: 0, y: 0, z: 0.5 }));
+  const opts = { width: window.innerWidth, height: window.innerHeight, panel: window.innerWidth > 2 * PANEL ? PANEL : 0 };
+  let best = null;
+  for (const azimuth of [30, -30, 50, -50, 15, -15, 70, -70]) {
+    const v = fitView(camera, pts, { ...opts, azimuth });
+    const hidden = hiddenObjects(v.position);
+    if (!best || hidden.length < best.hidden.length) best = { ...v, hidden, azimuth };
+    if (!hidden.length) break;
+  }
+  camera.position.copy(best.position);
+  controls.target.copy(best.target);
+  controls.update();
+  S.view = { azimuth: best.azimuth, hidden: best.hidden };
+  S.dirty = true;
 }
 
 // -- start ------------------------------------------------------------------------------------------
@@ -869,8 +1086,10 @@ async function main() {
   $('cell').textContent = S.config.namespace;
   $('profile').textContent = `profile ${S.config.profile}`;
   $('task-name').value = S.config.task_name;
+  S.session = new Session(`${location.host}${S.config.namespace}`);
   $('execute').hidden = !S.config.can_execute;
   const urdf = await (await fetch('/robot_description')).text();
+  S.labels = new Labels($('view'));
   S.robot = new Robot(urdf);
   S.ghost = new Robot(urdf, { opacity: 0.45, tint: 0x3d8bff });
   S.ghost.root.visible = false;
@@ -911,10 +1130,12 @@ async function main() {
   S.sceneLoaded = true;
   // the latched message (the last diff) is older than the scene just read: wait for it, briefly
   await Promise.race([diffSeen, new Promise((r) => setTimeout(r, 1500))]);
-  controls.target.copy(ros2three({ x: 0.36, y: 0.02, z: 0.16 }));
-  controls.update();
+  defaultView();
   setupXR();
-  document.body.appendChild(VRButton.createButton(renderer));
+  // Enter VR sits in the panel, not over the scene (three.js's button places itself at the
+  // bottom of the page; style.css puts it back in the flow)
+  $('vr-slot').appendChild(VRButton.createButton(renderer));
+  await restore();
   $('plan').disabled = !S.config.can_plan;
   $('undo').addEventListener('click', undo);
   $('reset').addEventListener('click', resetDemo);
@@ -954,6 +1175,7 @@ renderer.setAnimationLoop((now) => {
   if (S.releasePending && now < S.holdFrameUntil && !renderer.xr.isPresenting) return;
   S.dirty = false;
   const r0 = performance.now();
+  if (S.labels && !renderer.xr.isPresenting) S.labels.update(S.objects, camera, renderer.domElement.getBoundingClientRect());
   renderer.render(scene, camera);
   S.renderMs = performance.now() - r0;
   S.frames += 1;
@@ -984,6 +1206,19 @@ window.lfdTwin = {
   get held() { return S.held; },
   get drag() { return S.drag && { id: S.drag.id, z: S.drag.z, offset: [S.drag.offset.x, S.drag.offset.y] }; },
   get mode() { return S.mode; },
+  get recording() { return { id: S.recording.id, open: S.recording.open }; },
+  get view() { return S.view; },
+  labels() { return S.labels ? S.labels.positions() : []; },
+  // each movable object: where its centre is on screen and whether the robot or another
+  // object hides it from the camera
+  inView() {
+    const hidden = hiddenObjects(camera.position);
+    return [...S.objects.values()].map((o) => {
+      const p = displayedPose(o).p;
+      return { id: o.id, movable: o.movable, ...window.lfdTwin.project(p.x, p.y, p.z), hidden: hidden.includes(o.id) };
+    });
+  },
+  robotMeshes() { return S.robot ? S.robot.meshStats() : null; },
   objects() { return [...S.objects.values()].map((o) => ({ id: o.id, movable: o.movable })); },
   pose(id) {
     const o = S.objects.get(id);

@@ -1,6 +1,7 @@
 // The robot of a URDF as three.js objects: links with their visual geometry (box, cylinder,
 // sphere, STL / Collada meshes from package:// URLs, served by the web twin node under
-// /package/), joints (revolute, continuous, prismatic, fixed; mimic) that setJoints() moves.
+// /package/, loaded with three.js's own STLLoader and ColladaLoader; a mesh that cannot be
+// loaded is drawn as the link's collision primitive, if it has one), joints (revolute, continuous, prismatic, fixed; mimic) that setJoints() moves.
 // Everything is in the ROS frame (x forward, z up); the caller puts the robot under a group
 // that turns ROS axes into three.js axes.
 import * as THREE from 'three';
@@ -63,6 +64,7 @@ export class Robot {
     this.opacity = opacity;
     this.tint = tint;
     this.materials = new Map();
+    this.meshes = { requested: 0, loaded: 0, failed: [], primitives: 0 };
     for (const m of robot.querySelectorAll(':scope > material')) {
       const c = m.querySelector('color');
       if (c) this.materials.set(m.getAttribute('name'), numbers(c.getAttribute('rgba'), 4, [0.7, 0.7, 0.7, 1]));
@@ -71,7 +73,7 @@ export class Robot {
       const group = new THREE.Group();
       group.name = l.getAttribute('name');
       this.links.set(group.name, group);
-      for (const v of l.querySelectorAll(':scope > visual')) this.addVisual(group, v);
+      for (const v of l.querySelectorAll(':scope > visual')) this.addVisual(group, v, l);
     }
     const children = new Set();
     for (const j of robot.querySelectorAll(':scope > joint')) {
@@ -117,17 +119,18 @@ export class Robot {
                                             opacity, depthWrite: opacity >= 1 });
   }
 
-  addVisual(group, visual) {
+  addVisual(group, visual, link = null, material = null) {
     const holder = new THREE.Group();
     applyOrigin(holder, originOf(visual));
     group.add(holder);
     const geom = visual.querySelector(':scope > geometry');
     if (!geom) return;
-    const material = this.material(visual);
+    material = material || this.material(visual);
     const box = geom.querySelector('box');
     const cyl = geom.querySelector('cylinder');
     const sphere = geom.querySelector('sphere');
     const mesh = geom.querySelector('mesh');
+    if (box || cyl || sphere) this.meshes.primitives += 1;
     if (box) {
       const s = numbers(box.getAttribute('size'), 3, [0.01, 0.01, 0.01]);
       holder.add(new THREE.Mesh(new THREE.BoxGeometry(...s), material));
@@ -143,14 +146,28 @@ export class Robot {
       const scale = numbers(mesh.getAttribute('scale'), 3, [1, 1, 1]);
       if (!url) return;
       holder.scale.set(...scale);
+      this.meshes.requested += 1;
+      const ownColours = !visual.querySelector(':scope > material');
       this.pending.push(loadMesh(url).then((m) => {
         if (m.geometry) {
-          m.geometry.computeVertexNormals();
+          if (!m.geometry.hasAttribute('normal')) m.geometry.computeVertexNormals();
           holder.add(new THREE.Mesh(m.geometry, material));
         } else if (m.scene) {
           const copy = m.scene.clone(true);
-          copy.traverse((o) => { if (o.isMesh) o.material = material; });
+          // the loader turns a Z_UP file to three.js's Y up; a link frame is Z up (as in rviz):
+          // Z_UP data stay as they are, Y_UP data are turned up
+          copy.rotation.set(Math.abs(m.scene.rotation.x + Math.PI / 2) < 1e-9 ? 0 : Math.PI / 2, 0, 0);
+          // a COLLADA file's own colours stay unless the URDF gives the link a material
+          copy.traverse((o) => { if (o.isMesh && (!ownColours || this.tint || this.opacity < 1)) o.material = material; });
           holder.add(copy);
+        }
+        this.meshes.loaded += 1;
+      }, (err) => {
+        this.meshes.failed.push(url);
+        console.warn(`mesh ${url}: ${err && err.message || err}; drawn as the link's collision primitive`);
+        group.remove(holder);
+        for (const c of link ? link.querySelectorAll(':scope > collision') : []) {
+          if (!c.querySelector(':scope > geometry > mesh')) this.addVisual(group, c, null, material);
         }
       }));
     }
@@ -168,6 +185,10 @@ export class Robot {
       if (j.type === 'revolute' || j.type === 'continuous') j.motion.quaternion.setFromAxisAngle(j.axis, q);
       else if (j.type === 'prismatic') j.motion.position.copy(j.axis).multiplyScalar(q);
     }
+  }
+
+  meshStats() {
+    return { ...this.meshes, failed: [...this.meshes.failed] };
   }
 
   link(name) {
