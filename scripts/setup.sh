@@ -115,4 +115,19 @@ print(base64.b64encode(hashlib.sha512(open(sys.argv[1], "rb").read()).digest()).
   rm -rf "$tmp"
   echo "$THREE_INTEGRITY" >"$VENDOR/three/.integrity"
 fi
+# 5. roslibjs for the tests (tests/test_rosapi.py runs it in node.js against the rosbridge
+#    endpoint): roslib 1.4.1 and 2.1.0 from the npm registry into the git-ignored .cache/npm;
+#    a failure (no registry) only makes those tests skip
+for ROSLIB_VERSION in 1.4.1 2.1.0; do
+  dir="$REPO/.cache/npm/roslib-$ROSLIB_VERSION"
+  if ! grep -qs "\"version\": \"$ROSLIB_VERSION\"" "$dir/node_modules/roslib/package.json" \
+      && command -v npm >/dev/null; then
+    say "fetching roslib@$ROSLIB_VERSION (for the tests) from the npm registry"
+    mkdir -p "$dir"
+    [ -f "$dir/package.json" ] || echo '{"private": true}' >"$dir/package.json"
+    (cd "$dir" && npm install --no-audit --no-fund --silent --cache "$REPO/.cache/npm/_cache" \
+      "roslib@$ROSLIB_VERSION" >"$dir/install.log" 2>&1) \
+      || echo "[setup] roslib@$ROSLIB_VERSION not installed (see $dir/install.log); its tests will skip" >&2
+  fi
+done
 say "ready (source scripts/env.sh)"

@@ -45,6 +45,7 @@ add_message_files(
   ServiceReturnCode.msg
   TrajectorySegment.msg
   TriState.msg
+  TypeDef.msg
   VisibilityConstraint.msg
 )
 
@@ -55,20 +56,43 @@ add_service_files(
   CmdJointTrajectory.srv
   DeleteTask.srv
   FinishRecording.srv
+  GetActionServers.srv
+  GetParam.srv
+  GetParamNames.srv
   GetPlanningScene.srv
   GetPositionFK.srv
   GetPositionIK.srv
   GetRobotInfo.srv
   GetTask.srv
+  GetTime.srv
+  HasParam.srv
   ListTasks.srv
+  MessageDetails.srv
+  NodeDetails.srv
+  Nodes.srv
   PlanStoredTask.srv
+  Publishers.srv
   RecordEvent.srv
   SaveTask.srv
   SceneFile.srv
+  SearchParam.srv
+  ServiceHost.srv
+  ServiceNode.srv
+  ServiceProviders.srv
+  ServiceRequestDetails.srv
+  ServiceResponseDetails.srv
+  ServiceType.srv
+  Services.srv
+  ServicesForType.srv
   SetDrivePower.srv
   StartRecording.srv
   StopMotion.srv
+  Subscribers.srv
   TaskPlanning.srv
+  TopicType.srv
+  Topics.srv
+  TopicsAndRawTypes.srv
+  TopicsForType.srv
 )
 
 add_action_files(

@@ -43,6 +43,7 @@ from .allowlist import AllowList
 from .memory import ALLOWANCE, BufferFull, MemoryBudget
 from .send_queue import QueueOverflow, SendQueue
 from .tcpros import ServiceCallError, ServiceCaller
+from .rosapi import Rosapi, RosapiError
 from .web_access import TOKEN_COOKIE, AccessPolicy  # noqa: F401 - TOKEN_COOKIE for web_twin
 
 MiB = 1024 * 1024
@@ -57,6 +58,8 @@ class RosbridgeConfig:
     allow: AllowList = field(default_factory=AllowList.profile_named)
     allowed_origins: list = field(default_factory=list)   # extra origins ("*" = any)
     allowed_hosts: list = field(default_factory=list)     # extra Host names ("name" or "name:port")
+    rosapi: bool = True                                   # answer rosapi's read-only services
+    read_params: list = None                              # parameters rosapi may read (None: the default)
     max_frame_bytes: int = 16 * MiB
     max_client_buffer_bytes: int = 128 * MiB
     max_total_buffer_bytes: int = 256 * MiB
@@ -562,7 +565,8 @@ class Session:
         except ProtocolError as exc:
             self._service_failed(service, call_id, str(exc))
             return
-        if not self.allow.allowed("call", resolved):
+        local = self.server.rosapi is not None and self.server.rosapi.handles(resolved)
+        if not local and not self.allow.allowed("call", resolved):
             self._service_failed(name, call_id, self.allow.refusal("call", resolved))
             return
         with self._lock:
@@ -589,6 +593,13 @@ class Session:
     def _call(self, name, resolved, call_id, args):
         held = 0
         try:
+            if self.server.rosapi is not None and self.server.rosapi.handles(resolved):
+                values = self.server.rosapi.call(self, resolved, args)
+                msg = {"op": "service_response", "service": name, "values": values, "result": True}
+                if call_id is not None:
+                    msg["id"] = call_id
+                self._put(msg)
+                return
             stype = self.server.service_types.get(resolved)
             request = rj.args_in(stype.request, args)
             buff = io.BytesIO()
@@ -610,7 +621,7 @@ class Session:
             if call_id is not None:
                 msg["id"] = call_id
             self._put(msg)
-        except (ServiceCallError, rj.JsonMessageError, T.UnknownType) as exc:
+        except (ServiceCallError, rj.JsonMessageError, T.UnknownType, RosapiError) as exc:
             self._service_failed(name, call_id, f"service {resolved}: {exc}" if resolved not in str(exc)
                                  else str(exc))
         except Exception as exc:    # noqa: BLE001 - always answer the call
@@ -731,6 +742,7 @@ class RosbridgeServer:
         self.hub = Hub(self.log)
         self.caller = ServiceCaller(rospy.get_name(), rosgraph.get_master_uri())
         self.service_types = _ServiceTypes()
+        self.rosapi = Rosapi(self, config.read_params) if config.rosapi else None
         self.http_handler = http_handler
         self.sessions = set()
         self._lock = threading.Lock()

@@ -129,6 +129,16 @@ def access_lists():
     return origins, hosts
 
 
+def read_params():
+    """~read_params (replaces the default list) and ~extra_read_params: the parameters that
+    rosapi's get_param ... may read."""
+    from .rosapi import DEFAULT_READ_PARAMS
+    base = as_list(param("read_params", None), "read_params")
+    extra = as_list(param("extra_read_params", []), "extra_read_params") or []
+    names = list(DEFAULT_READ_PARAMS if base is None else base)
+    return names + [p for p in extra if p not in names]
+
+
 def config_from_params(default_port):
     d = RosbridgeConfig()
     origins, hosts = access_lists()
@@ -139,6 +149,8 @@ def config_from_params(default_port):
         allow=allow_list_from_params(),
         allowed_origins=origins,
         allowed_hosts=hosts,
+        rosapi=bool(param("rosapi", True)),
+        read_params=read_params(),
         max_frame_bytes=int(param("max_frame_bytes", d.max_frame_bytes)),
         max_client_buffer_bytes=int(param("max_client_buffer_bytes", d.max_client_buffer_bytes)),
         max_total_buffer_bytes=int(param("max_total_buffer_bytes", d.max_total_buffer_bytes)),
