@@ -290,7 +290,8 @@ def test_streams_a_trajectory_to_its_last_point(controller, client, joints, orde
     names = list(reversed(joints.names))                      # any order is fine
     res = run(server, joints, t, pos, names)
     assert res.ok, res.message
-    assert b.busy() and b.state().status.in_motion == 1
+    assert b.busy()
+    assert wait_for(lambda: b.state().status.in_motion == 1, 1.0)   # as the controller reports it
     assert wait_for(lambda: not b.busy(), 3.0)
     end = b.state()
     tol = 1e-6 if width == 4 else 1e-12
@@ -359,9 +360,9 @@ def test_reconnects_with_backoff_and_sends_no_stale_points(controller, client, j
     assert run(server, joints, t, pos).ok
     time.sleep(0.3)
     ctl.close()                                               # the controller goes away
-    assert wait_for(lambda: b.state().status.in_error == 1, 1.0)
+    assert wait_for(lambda: b.fault() is not None and b.fault()[0] == ERROR_NOT_CONNECTED, 1.0)
     st = b.state().status
-    assert st.motion_possible == 0 and st.error_code == ERROR_NOT_CONNECTED and not b.ready()[0]
+    assert (st.in_error, st.motion_possible) == (-1, -1) and not b.ready()[0]     # the controller's: unknown
     res = run(server, joints, t, pos)
     assert not res.ok and "not connected" in res.message
     assert not server.stop().ok
@@ -373,8 +374,7 @@ def test_reconnects_with_backoff_and_sends_no_stale_points(controller, client, j
     time.sleep(0.3)
     assert ctl2.received == [] and b.points_sent == sent_before      # nothing stale
     # the cut trajectory stays visible until the next accepted one
-    st = b.state().status
-    assert (st.in_error, st.error_code) == (1, ERROR_CONNECTION_LOST)
+    assert b.fault()[0] == ERROR_CONNECTION_LOST and b.state().status.in_error == 0
     assert "motion connection dropped" in b.fault()[1]
     assert "trajectory aborted" in caplog.text and "rest is discarded" in caplog.text
     t, pos = ramp(joints, b.state().positions, 0.1, 0.3, 7)
@@ -436,7 +436,7 @@ def test_client_drops_malformed_state_frames_and_resets_on_corrupt_stream(contro
         assert (reply.msg_type, reply.comm_type, reply.reply_code) == (sm.PING, sm.SERVICE_REPLY, sm.SUCCESS)
         fake.accepted.clear()
         fake.send(struct.pack("<i", -7) + b"garbage!!!!!")                      # corrupt length
-        assert wait_for(lambda: b.state().status.in_error == 1, 1.0)
+        assert wait_for(lambda: b.fault() is not None and b.fault()[0] == ERROR_NOT_CONNECTED, 1.0)
         assert fake.accepted.wait(2.0) and len(fake.conns) == 2                  # reconnected
         assert "impossible frame length -7" in caplog.text
         fake.send(c.pack(sm.JointPosition(0, good)) + c.pack(sm.Status(1, 0, 0, 0, 0, 2, 1)))
