@@ -37,6 +37,7 @@ from polling import bound_port, wait_until
 REPO = Path(__file__).resolve().parents[1]
 SCENE = REPO / "src/lfd_scene_sync/scenes/usecase_workcell.yaml"
 TASK = REPO / "tests/data/usecase_task.mtdf.yaml"
+SUPPORT = REPO.parent / "shared/ros-industrial"      # the vendors' support packages (meshes), if here
 WHEEL_DEG = 0.05                    # the page's degrees per wheel delta unit
 POS_TOL, ANG_TOL = 0.002, 0.01      # m, rad: recorded place vs the intended one
 
@@ -98,10 +99,19 @@ def twin(ros_master, rospy_client, tmp_path_factory):
              Node(ros_master, "lfd_bridge", "web_twin_node",
                   [ns, "_port:=0", "_profile:=operator", f"_scene_file:={SCENE}", "_recording_services:=true",
                    f"_task_library:={tmp_path_factory.mktemp('wt_tasks')}"], name="wt_twin")]
+    meshes = (SUPPORT / "motoman_gp8_support").is_dir()
+    if meshes:      # the GP8 drawn with its vendor's visual meshes (only this twin: no planner there)
+        rospy.set_param("/gp8_meshes/robot_description",
+                        expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro", use_meshes="true"))
     others = [Node(ros_master, "lfd_bridge", "web_twin_node", [ns, "__name:=wt_recorder", "_port:=0"], name="wt_rec"),
               Node(ros_master, "lfd_bridge", "web_twin_node",
                    ["__ns:=/irb1600", "__name:=wt_irb", "_port:=0", "_token:=s3cret",
                     f"_task_library:={tmp_path_factory.mktemp('wt_irb_tasks')}"], name="wt_irb")]
+    if meshes:
+        package_path = f"{SUPPORT}:{os.environ.get('ROS_PACKAGE_PATH', '')}"
+        others.append(Node(ros_master, "lfd_bridge", "web_twin_node",
+                           ["__ns:=/gp8_meshes", "__name:=wt_meshes", "_port:=0", "_recording_services:=false"],
+                           name="wt_meshes", env={"ROS_PACKAGE_PATH": package_path}))
     try:
         for n in nodes:
             n.start()
@@ -110,11 +120,15 @@ def twin(ros_master, rospy_client, tmp_path_factory):
             n.start()
         others[0].wait_for_service("/gp8/wt_recorder/ready", timeout=60)
         others[1].wait_for_service("/irb1600/wt_irb/ready", timeout=60)
+        if meshes:
+            others[2].wait_for_service("/gp8_meshes/wt_meshes/ready", timeout=60)
         nodes[2].wait_for_service("/gp8/compute_motion_plan_from_task", timeout=180)
         nodes[3].wait_for_service("/gp8/joint_path_command", timeout=60)
         ports = {"operator": bound_port(rospy, "gp8/web_twin", nodes[4]),
                  "recorder": bound_port(rospy, "gp8/wt_recorder", others[0]),
                  "irb": bound_port(rospy, "irb1600/wt_irb", others[1])}
+        if meshes:
+            ports["meshes"] = bound_port(rospy, "gp8_meshes/wt_meshes", others[2])
         yield {"ports": ports, "rospy": rospy, "nodes": nodes + others,
                "url": rospy.get_param("/gp8/web_twin/url")}
     finally:
@@ -210,9 +224,16 @@ class Page:
             status = self.js("return document.getElementById('status').textContent")
             raise AssertionError(f"{what}; the page says: {status}")
 
-    def move_box(self, obj, target, yaw_deg=0.0):
+    def key(self, k):
+        """A key pressed and let go, through the browser's input pipeline."""
+        for kind in ("keyDown", "keyUp"):
+            self.d.execute_cdp_cmd("Input.dispatchKeyEvent", {
+                "type": kind, "key": k, "code": f"Key{k.upper()}", "windowsVirtualKeyCode": ord(k.upper()),
+                **({"text": k} if kind == "keyDown" else {})})
+
+    def move_box(self, obj, target, yaw_deg=0.0, keys=""):
         """Grab obj where it is, carry it over target (x, y), turn it by yaw_deg with the
-        wheel while holding, let go; returns the new keyframe."""
+        wheel and press `keys` while holding, let go; returns the new keyframe."""
         count = len(self.twin("keyframes"))
         pose = self.twin("pose(arguments[0])", obj)
         at = self.project(pose["position"])
@@ -231,6 +252,8 @@ class Page:
             self.d.execute_cdp_cmd("Input.dispatchMouseEvent", {"type": "mouseWheel", "x": to["x"], "y": to["y"],
                                                                 "deltaX": 0, "deltaY": -yaw_deg / WHEEL_DEG,
                                                                 "buttons": 1})
+        for k in keys:
+            self.key(k)
         self.mouse("mouseReleased", to["x"], to["y"])
         self.wait(lambda: len(self.twin("keyframes")) >= count + 2, 15, f"no keyframes for {obj}")
         return self.twin("keyframes")[-1]
@@ -323,6 +346,9 @@ def test_demonstrate_plan_and_execute_in_the_browser(twin, browser, tmp_path):
     before = rospy.wait_for_message("/gp8/joint_states", JointState, timeout=10)
     page.click("execute")
     page.wait(lambda: (page.twin("execution") or {}).get("index", 0) > 100, 30, "the robot did not move")
+    hidden, text, top, _ = top_of_panel(page)          # progress while it runs, at the top
+    assert not hidden and text.startswith("Execute: running, ") and "% of the plan" in text and top < 80, text
+    assert page.js("return !!document.querySelector('#execute-result progress')")
     after = rospy.wait_for_message("/gp8/joint_states", JointState, timeout=10)
     assert np.abs(np.array(after.position) - np.array(before.position)).max() > 0.05
     rospy.ServiceProxy("/gp8/stop_motion", __import__("lfd_msgs.srv", fromlist=["StopMotion"]).StopMotion)()
@@ -500,3 +526,168 @@ def test_demo_web_prints_the_twin_url(tmp_path):
         os.killpg(proc.pid, signal.SIGINT)
         rest = proc.communicate(timeout=60)[0]
     assert "stopped every process it started" in rest, "".join(lines) + rest
+
+
+# -- issue 21: tabs, keys, feedback at release, state, the view -----------------------------------
+def kf_check(page, index, timeout=30):
+    """The recording service's verdict on the place at keyframe `index`, once shown."""
+    def shown():
+        checks = {c["keyframe"]: c for c in page.twin("checks") or []}
+        return checks.get(index)
+    page.wait(lambda: shown() is not None, timeout, f"no check of keyframe {index}")
+    row = page.js("const li = [...document.querySelectorAll('#keyframes li')].find(l => l.dataset.index == arguments[0]);"
+                  "const c = li.querySelector('.kf-check'); const d = c.querySelector('details');"
+                  "return {cls: c.className, text: c.textContent, summary: d && d.querySelector('summary').textContent,"
+                  " detail: d && d.querySelector('.kf-detail').textContent}", index)
+    return shown(), row
+
+
+def reset(page):
+    page.click("reset")
+    page.wait(lambda: not page.twin("keyframes") and page.twin("held") is None, 10, "reset")
+
+
+def test_keys_while_dragging_turn_the_held_box_after_typing_a_task_name(twin, browser):
+    """Typing a task name leaves the focus in the field; Q / E while dragging must still turn
+    the box (not type into the name): 5 deg by the wheel and 2 x 15 deg by Q."""
+    page = open_page(browser, f"http://127.0.0.1:{twin['ports']['recorder']}/")
+    field = browser.find_element("id", "task-name")
+    field.clear()
+    field.send_keys("side_by_side")
+    assert page.js("return document.activeElement.id") == "task-name"
+    start = page.twin("pose('blue_box')")
+    kf = page.move_box("blue_box", (0.40, 0.12), 5.0, keys="qq")
+    assert page.js("return document.getElementById('task-name').value") == "side_by_side"
+    turned = math.degrees(yaw_of(kf["orientation"]) - yaw_of(start["orientation"]))
+    assert abs(turned - 35.0) < 0.01, turned
+    check, row = kf_check(page, 1)
+    assert check["state"] == "ok" and row["cls"] == "kf-check ok", (check, row)
+    assert row["text"] == "✓ the robot can pick it up and put it here"
+    reset(page)
+
+
+def test_each_place_is_checked_at_release_in_plain_words(twin, browser, tmp_path):
+    """A box set down out of reach or beside the table: the keyframe is in the list at once,
+    and a moment later it says why the robot cannot do it, in plain words, with the
+    planner's message behind a click."""
+    page = open_page(browser, f"http://127.0.0.1:{twin['ports']['recorder']}/")
+    page.move_box("blue_box", (0.78, 0.55))                   # on the table, beyond the arm's reach
+    kf = page.twin("keyframes")[-1]
+    assert kf["latency_ms"] < 500
+    check, row = kf_check(page, 1)
+    assert check["state"] == "problem" and row["cls"] == "kf-check problem", (check, row)
+    assert __import__("re").fullmatch(r"the robot cannot reach this spot: 1[0-9] cm too far", check["text"]), check
+    assert row["summary"] == f"✗ {check['text']}"
+    assert "out of reach (no IK solution)" in row["detail"] and "grasp candidates failed" in row["detail"], row
+    page.js("document.querySelector('#keyframes li.problem details').open = true")
+    assert page.js("return document.getElementById('status').textContent") == f"keyframe 1: {check['text']}"
+    browser.save_screenshot(str(tmp_path / "out_of_reach.png"))
+    page.click("undo")
+    page.wait(lambda: len(page.twin("keyframes")) == 1, 10, "undo")
+    page.click("undo")
+    page.wait(lambda: not page.twin("keyframes"), 10, "undo")
+    page.move_box("blue_box", (0.92, 0.0))                    # beyond the table's front edge
+    check, row = kf_check(page, 1)
+    assert check["state"] == "problem" and check["text"] == \
+        "nothing under the box: set it down on the table or on another box", check
+    assert "resting on nothing" in row["detail"]
+    browser.save_screenshot(str(tmp_path / "nothing_under.png"))
+    reset(page)
+
+
+def test_two_tabs_record_apart_and_a_reload_restores_the_demonstration(twin, browser, tmp_path):
+    """Two tabs with the default task name, moves interleaved: each gets its own recording
+    and plans its own MTDF; a reload of one brings its demonstration back from the
+    recording service; after Plan, dragging a box starts demonstrating again."""
+    url = f"http://127.0.0.1:{twin['ports']['recorder']}/"
+    first = browser.current_window_handle
+    a = open_page(browser, url)
+    browser.switch_to.new_window("tab")
+    second = browser.current_window_handle
+    b = open_page(browser, url)
+    try:
+        browser.switch_to.window(first)
+        a.move_box("blue_box", (0.40, 0.12))
+        browser.switch_to.window(second)
+        b.move_box("yellow_box", (0.40, -0.12))
+        rid_b = b.twin("recording")["id"]
+        browser.switch_to.window(first)
+        a.move_box("red_box", (0.30, 0.30))
+        rid = a.twin("recording")["id"]
+        assert rid and rid_b and rid != rid_b
+        places = {k["object"]: k["position"] for k in a.twin("keyframes") if k["type"] == "place"}
+        # a reload in the middle of the demonstration: it comes back from the recording service
+        browser.refresh()
+        a.wait(lambda: a.js("return !!(window.lfdTwin && (window.lfdTwin.ready || window.lfdTwin.error))"), 30,
+               "the page did not start again")
+        assert a.twin("restored") == {"recording_id": rid, "keyframes": 4, "open": True}
+        assert [(k["type"], k["object"]) for k in a.twin("keyframes")] == [
+            ("pick", "blue_box"), ("place", "blue_box"), ("pick", "red_box"), ("place", "red_box")]
+        for obj, pos in places.items():
+            assert np.allclose(a.twin("pose(arguments[0])", obj)["position"], pos, atol=1e-9), obj
+        assert "restored this tab's demonstration from the recording service: 4 keyframes" in \
+            a.js("return document.getElementById('status').textContent")
+        browser.save_screenshot(str(tmp_path / "restored.png"))
+        # both plan their own task, the later one first
+        browser.switch_to.window(second)
+        b.click("plan")
+        b.wait(lambda: b.twin("plan.state") not in ("idle", "planning"), 90, "no plan in the second tab")
+        assert b.twin("plan.state") == "ok", b.twin("plan")
+        mtdf_b = b.twin("mtdf")
+        browser.switch_to.window(first)
+        a.click("plan")
+        a.wait(lambda: a.twin("plan.state") not in ("idle", "planning"), 90, "no plan in the first tab")
+        assert a.twin("plan.state") == "ok", a.twin("plan")
+        from lfd_task_planner import mtdf
+        origin = np.array(json.loads(get(twin["ports"]["recorder"], "/config.json")[1])["task_origin"]["position"])
+        task_a, task_b = mtdf.parse(a.twin("mtdf")), mtdf.parse(mtdf_b)
+        assert [k.object for k in task_a.keyframes] == ["blue_box", "blue_box", "red_box", "red_box"]
+        assert [k.object for k in task_b.keyframes] == ["yellow_box", "yellow_box"]
+        for kf in task_a.keyframes[1::2]:
+            assert np.allclose(origin + kf.position, places[kf.object], atol=1e-6)
+        # after Plan (the preview playing) a drag demonstrates again, in a new recording
+        assert a.twin("mode") == "preview"
+        a.move_box("green_box", (0.35, -0.25))
+        assert a.twin("mode") == "demo" and len(a.twin("keyframes")) == 6
+        assert a.twin("recording")["open"] and a.twin("recording")["id"] != rid
+        reset(a)
+    finally:
+        browser.switch_to.window(second)
+        browser.close()
+        browser.switch_to.window(first)
+
+
+def test_the_view_shows_every_object_labelled_and_the_controls_beside_it(twin, browser, tmp_path):
+    page = open_page(browser, f"http://127.0.0.1:{twin['ports']['recorder']}/")
+    width, height = page.js("return [window.innerWidth, window.innerHeight]")
+    panel = page.js("const r = document.getElementById('panel').getBoundingClientRect();"
+                    "return {left: r.left, right: r.right, top: r.top, bottom: r.bottom}")
+    for o in page.twin("inView()"):
+        if not o["movable"]:
+            continue
+        assert not o["hidden"], f"{o['id']} is hidden behind the robot in the default view"
+        assert 0 < o["x"] < panel["left"] and 0 < o["y"] < height, o
+    labels = {lab["id"]: lab for lab in page.twin("labels()")}
+    assert set(labels) == {"table", "blue_box", "yellow_box", "red_box", "green_box"}
+    for lab in labels.values():
+        assert not lab["hidden"] and lab["text"] == lab["id"].replace("_", " ")
+        assert 0 < lab["x"] < panel["left"], lab
+    vr = page.js("const b = document.getElementById('VRButton'); if (!b) return null;"
+                 "const r = b.getBoundingClientRect(); return {left: r.left, right: r.right, top: r.top, bottom: r.bottom}")
+    assert vr and panel["left"] <= vr["left"] and vr["right"] <= panel["right"] and \
+        panel["top"] <= vr["top"] and vr["bottom"] <= panel["bottom"], (vr, panel)
+    browser.save_screenshot(str(tmp_path / "default_view.png"))
+    # without the vendor's support package the cell's URDF has primitives only
+    stats = page.twin("robotMeshes()")
+    assert stats["requested"] == 0 and stats["primitives"] >= 10, stats
+
+
+def test_the_robot_is_drawn_with_its_vendors_meshes(twin, browser, tmp_path):
+    if "meshes" not in twin["ports"]:
+        pytest.skip(f"the vendors' support packages are not at {SUPPORT}")
+    page = open_page(browser, f"http://127.0.0.1:{twin['ports']['meshes']}/")
+    stats = page.twin("robotMeshes()")
+    assert stats["requested"] == 7 and stats["loaded"] == 7 and not stats["failed"], stats
+    browser.save_screenshot(str(tmp_path / "vendor_meshes.png"))
+    logs = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not logs, logs

@@ -29,7 +29,7 @@ export class Labels {
       if (box.isEmpty()) { el.hidden = true; continue; }
       box.getCenter(v);
       v.y = box.max.y;                   // three.js y is up
-      if (!o.movable) v.set(v.x, box.max.y, box.min.z + 0.05 * (box.max.z - box.min.z));   // the table: its front edge
+      if (!o.movable) v.x = box.max.x - 0.05 * (box.max.x - box.min.x);   // a table: near its front edge (ROS +x)
       v.project(camera);
       el.hidden = v.z > 1 || v.z < -1;
       el.style.transform = `translate(-50%, -120%) translate(${rect.left + ((v.x + 1) / 2) * rect.width}px, ` +

@@ -430,7 +430,7 @@ function parseLog(text) {
 }
 
 let checkSerial = 0;
-async function checkPlaces() {
+async function checkPlaces({ quiet = false } = {}) {
   const id = S.recording.id;
   if (!id || !S.config.can_record) return;
   const serial = ++checkSerial;
@@ -447,7 +447,7 @@ async function checkPlaces() {
           S.keyframes[e.keyframe].object === e.object) { showCheck(e.check); last = e.check; }
     }
     window.lfdTwin.checks = [...S.checks.values()];
-    if (last && serial === checkSerial && !S.drag && last.keyframe === S.keyframes.length - 1) {
+    if (last && !quiet && serial === checkSerial && !S.drag && last.keyframe === S.keyframes.length - 1) {
       if (last.state === 'problem') status(`keyframe ${last.keyframe}: ${last.text}`, 'error');
       else if (last.state === 'ok') status(`keyframe ${last.keyframe}: ${last.text}`, 'ok');
     }
@@ -503,7 +503,7 @@ async function restore() {
   window.lfdTwin.restored = { recording_id: saved.recording_id, keyframes: S.keyframes.length, open };
   status(`restored this tab's demonstration from the recording service: ${S.keyframes.length} keyframes` +
          (open ? '' : ' (planned: Plan plans it again)') + (S.held ? `; holding ${S.held}: drag it to place it` : ''), 'ok');
-  if (open) checkPlaces();
+  if (open) checkPlaces({ quiet: true });
 }
 
 function undo() {
@@ -1039,9 +1039,18 @@ function tickExecution() {
 }
 
 // -- the default view: every object in the free part of the view, none hidden by the robot --------
+// what the default view must show: every object (of a table or another large object its
+// top, where the boxes stand) and the robot
 function objectPoints() {
   const pts = [];
-  for (const o of S.objects.values()) for (const p of worldPoints(o, displayedPose(o))) pts.push(ros2three(p));
+  for (const o of S.objects.values()) {
+    const wp = worldPoints(o, displayedPose(o));
+    const top = Math.max(...wp.map((p) => p.z));
+    for (const p of wp) if (o.movable || p.z > top - 0.02) pts.push(ros2three(p));
+  }
+  scene.updateMatrixWorld(true);
+  const robot = new THREE.Box3().setFromObject(S.robot.root);
+  if (!robot.isEmpty()) pts.push(robot.min, robot.max);
   return pts;
 }
 
@@ -1135,7 +1144,6 @@ async function main() {
   // Enter VR sits in the panel, not over the scene (three.js's button places itself at the
   // bottom of the page; style.css puts it back in the flow)
   $('vr-slot').appendChild(VRButton.createButton(renderer));
-  await restore();
   $('plan').disabled = !S.config.can_plan;
   $('undo').addEventListener('click', undo);
   $('reset').addEventListener('click', resetDemo);
@@ -1158,6 +1166,7 @@ async function main() {
   if (!S.config.can_record) status(`profile ${S.config.profile} may not record (no right to call the recording services)`, 'error');
   else if (S.sceneError) status(S.sceneError, 'error');
   else status('drag a box to demonstrate (wheel or Q/E turns it while held, R/F tips it)');
+  if (S.config.can_record) await restore();
   await new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)));
   window.lfdTwin.ready = true;
 }
@@ -1175,7 +1184,11 @@ renderer.setAnimationLoop((now) => {
   if (S.releasePending && now < S.holdFrameUntil && !renderer.xr.isPresenting) return;
   S.dirty = false;
   const r0 = performance.now();
-  if (S.labels && !renderer.xr.isPresenting) S.labels.update(S.objects, camera, renderer.domElement.getBoundingClientRect());
+  if (S.labels && !renderer.xr.isPresenting) {
+    scene.updateMatrixWorld();
+    camera.updateMatrixWorld();
+    S.labels.update(S.objects, camera, renderer.domElement.getBoundingClientRect());
+  }
   renderer.render(scene, camera);
   S.renderMs = performance.now() - r0;
   S.frames += 1;

@@ -3,9 +3,10 @@
 // from the side where no box hides behind the robot.
 import * as THREE from 'three';
 
-// points: THREE.Vector3 (three.js frame) to show; azimuth: degrees from the front (ROS +x,
+// points: THREE.Vector3 (three.js frame) to show (their bounding sphere, times margin, fits);
+// azimuth: degrees from the front (ROS +x,
 // three.js +x) towards ROS +y (three.js -z); returns {position, target}
-export function fitView(camera, points, { azimuth = 30, margin = 1.1, elevation = 40, width, height, panel = 0 } = {}) {
+export function fitView(camera, points, { azimuth = 30, margin = 0.9, elevation = 40, width, height, panel = 0 } = {}) {
   const box = new THREE.Box3().setFromPoints(points);
   const target = box.getCenter(new THREE.Vector3());
   const radius = Math.max(0.3, box.getBoundingSphere(new THREE.Sphere()).radius);
