@@ -8,7 +8,7 @@ configurations at once; FCL's narrow phase then runs only on the candidate pairs
 remain, in a Python loop that stops at a configuration's first collision.
 
 Conventions (all poses 4x4 in the model's root frame, normally base_link):
-  shapes  (kind, dims[, pose]) or robot_model.Shape; kind and dims:
+  shapes  (kind, dims[, pose]) or description.model.Shape; kind and dims:
             box (x, y, z); sphere (r,); cylinder (r, length) and cone (r, length), both
             centred on their origin along z, like URDF (cone apex at +z; note that
             shape_msgs orders these (height, radius)); mesh (vertices Nx3, triangles Mx3);
@@ -25,7 +25,7 @@ import fcl
 import numpy as np
 from numba import njit
 
-from ..robot_model import Shape
+from ..description.model import Shape
 
 KINDS = ("box", "sphere", "cylinder", "cone", "mesh", "plane")
 _EPS = 1e-9              # broad-phase slack: never let rounding drop a touching pair
@@ -301,7 +301,7 @@ def _link_shape_geometry(shape):
     """_Geometry of a URDF collision shape; meshes are loaded once per file and scale."""
     if shape.kind != "mesh":
         return make_geometry(shape.kind, shape.dims)
-    from ..robot_model import resolve_uri
+    from ..description.model import resolve_uri
     key = (resolve_uri(shape.filename), tuple(shape.scale))
     if key not in _MESH_CACHE:
         mesh = shape.load_mesh()
@@ -310,7 +310,7 @@ def _link_shape_geometry(shape):
 
 
 def parse_shapes(shapes):
-    """[(kind, dims, pose 4x4)] from tuples (kind, dims[, pose]) or robot_model.Shape."""
+    """[(kind, dims, pose 4x4)] from tuples (kind, dims[, pose]) or description.model.Shape."""
     if isinstance(shapes, Shape) or (isinstance(shapes, tuple) and shapes and isinstance(shapes[0], str)):
         shapes = [shapes]
     out = []

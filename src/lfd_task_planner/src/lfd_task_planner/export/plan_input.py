@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .. import joint_convention
+from ..description import joint_convention
 from ..task.trajectory import Segment
 from ..transforms import invert
 from . import config as export_config
@@ -248,9 +248,9 @@ def load_cell(cell, config=None, planner_config=None):
     """(ExportCell, TaskPlanner) of robots/<cell> (a name or a directory holding
     urdf/<name>_cell.xacro and config/<name>.srdf, grasp_data.yaml, export.yaml, and
     controller.yaml with the joint convention)."""
-    from .. import srdf
+    from ..description import srdf
     from ..kinematics import ArmKinematics
-    from ..robot_model import RobotModel
+    from ..description.model import RobotModel
     from ..task import TaskPlanner
     from ..task.grasps import GraspData
     root = cell_dir(cell)

@@ -8,7 +8,7 @@ import numpy as np
 
 from . import opw
 from .kdl_ik import NumericIk
-from ..robot_model import RobotModelError
+from ..description.model import RobotModelError
 from ..transforms import invert
 
 

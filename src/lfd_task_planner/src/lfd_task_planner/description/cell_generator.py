@@ -43,7 +43,7 @@ import yaml
 
 from . import cell_setup
 from .joint_convention import JointConvention, JointConventionError
-from .robot_model import RobotModel, RobotModelError, rospack
+from .model import RobotModel, RobotModelError, rospack
 
 MARKER = "written by lfd_task_planner generate_cell"
 GRIPPERS = {

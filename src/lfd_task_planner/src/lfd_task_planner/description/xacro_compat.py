@@ -18,7 +18,7 @@ call (under a lock, restored afterwards; nothing in site-packages changes), and 
 xacro, XML or YAML failure into one line naming the file, the problem and the fix
 (`XacroError`). `$(eval ...)`, `$(arg)`, `$(find)`, `xacro:arg` and macros are xacro's own.
 
-    python -m lfd_task_planner.xacro_compat CELL.xacro [name:=value ...] > cell.urdf
+    python -m lfd_task_planner.description.xacro_compat CELL.xacro [name:=value ...] > cell.urdf
 
 is the command-line equivalent of `xacro` with these features (the `xacro` command itself is
 the pinned 1.13.3)."""
@@ -239,7 +239,7 @@ def _hint(text):
     if m:
         return f"'{m.group(1)}' is neither a property, a macro parameter nor a known function here"
     if "missing 1 required positional argument: 'Loader'" in text:
-        return "xacro's own load_yaml fails with PyYAML 6: expand through lfd_task_planner.xacro_compat"
+        return "xacro's own load_yaml fails with PyYAML 6: expand through lfd_task_planner.description.xacro_compat"
     return ""
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .transforms import axis_rotation, axis_rotations, make_transform
+from ..transforms import axis_rotation, axis_rotations, make_transform
 
 MOVABLE = ("revolute", "continuous", "prismatic")
 _MESHES = {}                # (path, scale, mtime) -> trimesh.Trimesh as read

@@ -6,10 +6,10 @@ import time
 
 import numpy as np
 
-from .collision.checker import CollisionChecker
-from .kinematics.arm import ArmKinematics
-from .link_cover import LinkGeometry, PairMemo, pair_joints, reach
-from .robot_model import RobotModelError
+from ..collision.checker import CollisionChecker
+from ..kinematics.arm import ArmKinematics
+from .joint_space_cover import LinkGeometry, PairMemo, pair_joints, reach
+from .model import RobotModelError
 from .srdf import DisabledCollision, EndEffector, Group, GroupState, Srdf
 
 ALWAYS_FRACTION = 0.95
@@ -145,7 +145,7 @@ def classify_pairs(checker, model, samples, seed, always_fraction=ALWAYS_FRACTIO
 
     Speed: after the first samples, a pair still undecided whose relative pose depends on
     one or two joints gets the regions of those joints where it certainly does not collide
-    (link_cover.PairMemo); its samples there are counted as misses without a test. Every
+    (joint_space_cover.PairMemo); its samples there are counted as misses without a test. Every
     other sample is tested with FCL as before, so the reasons are exactly those of testing
     every sample. Which pairs get them: those whose test took `memo_cost` seconds per
     sample more than the cheapest pair's on the first samples. `stats`, a dict, receives the

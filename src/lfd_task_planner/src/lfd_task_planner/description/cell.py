@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .robot_model import RobotModel
+from .model import RobotModel
 
 HOME = "home"
 CELL_PACKAGE = "lfd_robots"
@@ -110,7 +110,7 @@ class CellFiles:
                             self.controller) if not p.is_file()]
 
     def robot_description(self, **xacro_args):
-        from .robot_model import expand_xacro
+        from .model import expand_xacro
         return expand_xacro(self.xacro, **xacro_args)
 
     def parameters(self, **xacro_args):
