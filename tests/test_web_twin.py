@@ -266,7 +266,10 @@ class Page:
         self.mouse("mouseReleased", r["x"], r["y"])
 
 
-def open_page(browser, url):
+def open_page(browser, url, fresh=True):
+    """The page at url; fresh: a new demonstration (?fresh=1), not the one this tab restores."""
+    if fresh:
+        url += ("&" if "?" in url else "?") + "fresh=1"
     browser.get(url)
     page = Page(browser)
     page.wait(lambda: page.js("return !!(window.lfdTwin && (window.lfdTwin.ready || window.lfdTwin.error))"), 30,
@@ -617,9 +620,7 @@ def test_two_tabs_record_apart_and_a_reload_restores_the_demonstration(twin, bro
         assert rid and rid_b and rid != rid_b
         places = {k["object"]: k["position"] for k in a.twin("keyframes") if k["type"] == "place"}
         # a reload in the middle of the demonstration: it comes back from the recording service
-        browser.refresh()
-        a.wait(lambda: a.js("return !!(window.lfdTwin && (window.lfdTwin.ready || window.lfdTwin.error))"), 30,
-               "the page did not start again")
+        open_page(browser, url, fresh=False)         # a reload
         assert a.twin("restored") == {"recording_id": rid, "keyframes": 4, "open": True}
         assert [(k["type"], k["object"]) for k in a.twin("keyframes")] == [
             ("pick", "blue_box"), ("place", "blue_box"), ("pick", "red_box"), ("place", "red_box")]

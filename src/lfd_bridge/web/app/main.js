@@ -87,6 +87,7 @@ grid.position.y = -0.752;
 scene.add(grid);
 const controls = new OrbitControls(camera, renderer.domElement);
 controls.addEventListener('change', () => { S.dirty = true; });
+controls.addEventListener('start', () => { if (S.view) S.view.auto = false; });   // the user turns the view
 
 function ros2three(v) { return world.localToWorld(new THREE.Vector3(v.x, v.y, v.z)); }
 function three2ros(v) { return world.worldToLocal(v.clone()); }
@@ -1075,16 +1076,18 @@ function defaultView() {
   if (!pts.length) pts.push(ros2three({ x: 0.4, y: 0, z: 0 }), ros2three({ x: 0, y: 0, z: 0.5 }));
   const opts = { width: window.innerWidth, height: window.innerHeight, panel: window.innerWidth > 2 * PANEL ? PANEL : 0 };
   let best = null;
-  for (const azimuth of [30, -30, 50, -50, 15, -15, 70, -70]) {
-    const v = fitView(camera, pts, { ...opts, azimuth });
-    const hidden = hiddenObjects(v.position);
-    if (!best || hidden.length < best.hidden.length) best = { ...v, hidden, azimuth };
-    if (!hidden.length) break;
+  search: for (const elevation of [40, 55, 28]) {
+    for (const azimuth of [30, -30, 50, -50, 15, -15, 70, -70]) {
+      const v = fitView(camera, pts, { ...opts, azimuth, elevation });
+      const hidden = hiddenObjects(v.position);
+      if (!best || hidden.length < best.hidden.length) best = { ...v, hidden, azimuth, elevation };
+      if (!hidden.length) break search;
+    }
   }
   camera.position.copy(best.position);
   controls.target.copy(best.target);
   controls.update();
-  S.view = { azimuth: best.azimuth, hidden: best.hidden };
+  S.view = { azimuth: best.azimuth, elevation: best.elevation, hidden: best.hidden, auto: true };
   S.dirty = true;
 }
 
@@ -1096,6 +1099,7 @@ async function main() {
   $('profile').textContent = `profile ${S.config.profile}`;
   $('task-name').value = S.config.task_name;
   S.session = new Session(`${location.host}${S.config.namespace}`);
+  if (query.get('fresh') === '1') S.session.clear();           // ?fresh=1: a new demonstration in this tab
   $('execute').hidden = !S.config.can_execute;
   const urdf = await (await fetch('/robot_description')).text();
   S.labels = new Labels($('view'));
@@ -1123,6 +1127,7 @@ async function main() {
     const moved = old.length !== m.position.length || m.position.some((v, i) => Math.abs(v - old[i]) > 1e-6);
     S.joints = { names: m.name, positions: m.position };
     if (moved) { S.robot.setJoints(m.name, m.position); S.dirty = true; }
+    if (!S.viewedWithJoints && S.view && S.view.auto) { S.viewedWithJoints = true; defaultView(); }
   });
   let firstDiff;
   const diffSeen = new Promise((resolve) => { firstDiff = resolve; });
