@@ -271,3 +271,23 @@ def test_use_case_trajectory_runs_to_its_last_point(joints):
         st = b.state()
         assert np.all(st.positions >= joints.lower - 1e-9) and np.all(st.positions <= joints.upper + 1e-9)
     assert not b.busy() and np.allclose(b.state().positions, end, atol=1e-12)
+
+
+def test_the_module_names_of_before_are_the_new_modules():
+    """The protocol folders moved modules; the old import paths still give the same objects."""
+    import importlib
+    moved = {"simple_message": "ros_industrial.message", "connection": "ros_industrial.connection",
+             "sm_client": "ros_industrial.streaming", "sm_download": "ros_industrial.download",
+             "abb_client": "abb_rapid.client", "motoman_message": "motoros.message",
+             "motoman_client": "motoros.client", "sim_server": "simulated.base",
+             "sm_controller": "simulated.ros_industrial", "abb_controller": "simulated.abb_rapid",
+             "motoros_controller": "simulated.motoros"}
+    for old, new in moved.items():
+        assert importlib.import_module(f"lfd_robot_control.{old}") is \
+            importlib.import_module(f"lfd_robot_control.{new}"), old
+    from lfd_robot_control.protocols import PROTOCOLS
+    from lfd_robot_control.simulated import SimulatedBackend
+    from lfd_robot_control.simulated_robot import SimulatedBackend as moved_backend
+    assert SimulatedBackend is moved_backend
+    assert PROTOCOLS["abb_rapid"].simulated_controller().__name__ == "AbbController"
+    assert PROTOCOLS["motoros"].simulated_controller().__module__ == "lfd_robot_control.simulated.motoros"

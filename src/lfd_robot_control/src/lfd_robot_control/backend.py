@@ -3,23 +3,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import simple_message as sm
 
 
 class BackendError(RuntimeError):
     """The back-end cannot take the command now (e.g. no connection to the controller)."""
 
 
+TRI_UNKNOWN, TRI_FALSE, TRI_TRUE = -1, 0, 1      # industrial_msgs/TriState
+MODE_UNKNOWN, MODE_MANUAL, MODE_AUTO = -1, 1, 2  # industrial_msgs/RobotMode
+
+
 @dataclass
 class RobotStatus:
     """industrial_msgs/RobotStatus values (TriState -1/0/1, RobotMode -1/1/2)."""
-    in_motion: int = sm.TRI_UNKNOWN
-    motion_possible: int = sm.TRI_UNKNOWN
-    in_error: int = sm.TRI_UNKNOWN
+    in_motion: int = TRI_UNKNOWN
+    motion_possible: int = TRI_UNKNOWN
+    in_error: int = TRI_UNKNOWN
     error_code: int = 0
-    e_stopped: int = sm.TRI_UNKNOWN
-    drives_powered: int = sm.TRI_UNKNOWN
-    mode: int = sm.MODE_UNKNOWN
+    e_stopped: int = TRI_UNKNOWN
+    drives_powered: int = TRI_UNKNOWN
+    mode: int = MODE_UNKNOWN
 
     def as_tuple(self):
         return (self.in_motion, self.motion_possible, self.in_error, self.error_code,

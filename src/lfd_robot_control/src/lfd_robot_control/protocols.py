@@ -1,12 +1,14 @@
 """The controller protocols the control server can speak, by name: which back-end class,
-which robots need it, and the settings each one takes (so the node can read them as
-parameters without knowing the classes)."""
+which robots need it, the settings each one takes (so the node can read them as
+parameters without knowing the classes), and which strict simulated controller plays the
+controller side (`simulated/`, imported only when asked for)."""
+import importlib
 from dataclasses import dataclass
 
-from .abb_client import AbbBackend
-from .motoman_client import MotomanBackend
-from .sm_client import SimpleMessageBackend
-from .sm_download import DownloadBackend
+from .abb_rapid.client import AbbBackend
+from .motoros.client import MotomanBackend
+from .ros_industrial.download import DownloadBackend
+from .ros_industrial.streaming import SimpleMessageBackend
 
 COMMON = ("host", "motion_port", "state_port", "byte_order", "float_width", "backoff_max",
           "reply_timeout", "state_timeout", "initial", "convention")
@@ -18,19 +20,27 @@ class Protocol:
     backend: type
     robots: str
     settings: tuple = ()            # keyword arguments of the back-end beyond COMMON
+    controller: str = ""            # "module:Class" of its simulated controller, in lfd_robot_control.simulated
+
+    def simulated_controller(self):
+        """The simulated controller class of this protocol."""
+        module, cls = self.controller.split(":")
+        return getattr(importlib.import_module(f"lfd_robot_control.simulated.{module}"), cls)
 
 
 PROTOCOLS = {p.name: p for p in (
     Protocol("ros_industrial", SimpleMessageBackend,
              "any controller running a generic ROS-Industrial streaming server (industrial_robot_client's "
-             "motion_streaming_interface peer), e.g. Fanuc, Universal Robots ur_driver of old"),
+             "motion_streaming_interface peer), e.g. Fanuc, Universal Robots ur_driver of old",
+             controller="ros_industrial:SimController"),
     Protocol("ros_industrial_download", DownloadBackend,
              "a generic ROS-Industrial controller that takes whole trajectories "
-             "(industrial_robot_client's motion_download_interface peer)"),
+             "(industrial_robot_client's motion_download_interface peer)",
+             controller="ros_industrial:SimController"),
     Protocol("abb_rapid", AbbBackend, "ABB IRC5 with abb_driver's RAPID server (IRB 1600, IRB 2400, ...)",
-             ("max_points", "path_tolerance", "long_trajectories", "j23_coupled")),
+             ("max_points", "path_tolerance", "long_trajectories", "j23_coupled"), "abb_rapid:AbbController"),
     Protocol("motoros", MotomanBackend, "Yaskawa Motoman YRC1000 / DX200 / DX100 / FS100 with MotoROS (GP8, ...)",
-             ("robot_id", "busy_margin", "enable_timeout", "pulses_per_rad")),
+             ("robot_id", "busy_margin", "enable_timeout", "pulses_per_rad"), "motoros:MotorosController"),
 )}
 
 

@@ -9,8 +9,7 @@ import time
 
 import numpy as np
 
-from . import simple_message as sm
-from .backend import Backend, RobotState, RobotStatus
+from .backend import MODE_AUTO, TRI_FALSE, TRI_TRUE, Backend, RobotState, RobotStatus
 from .interpolation import Sampler
 
 
@@ -72,9 +71,9 @@ class SimulatedBackend(Backend):
             desired_p = desired_v = None
             if moving:
                 desired_p, desired_v = self._pos.copy(), self._vel.copy()
-            status = RobotStatus(in_motion=int(moving), motion_possible=sm.TRI_TRUE, in_error=sm.TRI_FALSE,
-                                 error_code=0, e_stopped=sm.TRI_FALSE, drives_powered=sm.TRI_TRUE,
-                                 mode=sm.MODE_AUTO)
+            status = RobotStatus(in_motion=int(moving), motion_possible=TRI_TRUE, in_error=TRI_FALSE,
+                                 error_code=0, e_stopped=TRI_FALSE, drives_powered=TRI_TRUE,
+                                 mode=MODE_AUTO)
             return RobotState(self._pos.copy(), self._vel.copy(), status, desired_p, desired_v,
                               t or 0.0)
 
