@@ -513,3 +513,27 @@ def test_the_simulated_robot_starts_at_the_cells_home(control_server, rospy_clie
     other = control_server("/rc_home2", "_initial_positions:={joint_1_s: -0.2}")
     other.wait_states()
     assert other.position()[0] == pytest.approx(-0.2)
+
+
+def test_executing_names_what_runs_and_is_empty_after_a_stop(control_server, rospy_client):
+    """`executing` (latched): the trajectory as started, the approach included, then empty."""
+    from lfd_msgs.msg import ServiceReturnCode as Code
+    from trajectory_msgs.msg import JointTrajectory
+    got = deque(maxlen=10)
+    r = control_server("/rc_exec")
+    sub = rospy_client.Subscriber("/rc_exec/executing", JointTrajectory, got.append)
+    try:
+        r.wait_states()
+        t, pos = ramp(r.position(), 0.3, 2.0, 21)
+        pos[:, 0] += 0.005                                  # a first point 0.005 rad away: approached
+        assert r.send(JOINTS, t, pos) == Code.SUCCESS
+        assert wait_for(lambda: got and got[-1].points, 3.0)
+        msg = got[-1]
+        order = [msg.joint_names.index(n) for n in JOINTS]
+        sent = np.array([[p.positions[k] for k in order] for p in msg.points])
+        times = np.array([p.time_from_start.to_sec() for p in msg.points])
+        assert np.allclose(sent, pos, atol=1e-9) and times[0] > 0 and np.allclose(np.diff(times), np.diff(t))
+        assert r.stop().code.val == Code.SUCCESS
+        assert wait_for(lambda: got and not got[-1].points, 3.0)
+    finally:
+        sub.unregister()

@@ -33,6 +33,7 @@ class CommandResult:
     ok: bool
     message: str
     preempted: bool = False
+    trajectory: object = None       # the Trajectory started (server joint order, approach included)
 
 
 class ControlServer:
@@ -111,7 +112,7 @@ class ControlServer:
                 msg += f"; {note}"
             if preempted:
                 msg += " (the running trajectory was stopped first; the new one starts where the robot stopped)"
-            return CommandResult(True, msg, preempted)
+            return CommandResult(True, msg, preempted, traj)
 
     def stop(self):
         ok = self.backend.stop()
