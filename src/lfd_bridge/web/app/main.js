@@ -430,8 +430,19 @@ function parseLog(text) {
   return (text || '').split('\n').filter((l) => l.trim()).map((l) => JSON.parse(l));
 }
 
-let checkSerial = 0;
-async function checkPlaces({ quiet = false } = {}) {
+// one check call at a time: releases meanwhile are checked by the next one (the planner is
+// shared with the recording's own answers, which must stay quick)
+let checkSerial = 0, checking = null, checkAgain = false;
+function checkPlaces(opts = {}) {
+  if (checking) { checkAgain = true; return checking; }
+  checking = checkPlacesNow(opts).finally(() => {
+    checking = null;
+    if (checkAgain) { checkAgain = false; checkPlaces(); }
+  });
+  return checking;
+}
+
+async function checkPlacesNow({ quiet = false } = {}) {
   const id = S.recording.id;
   if (!id || !S.config.can_record) return;
   const serial = ++checkSerial;
