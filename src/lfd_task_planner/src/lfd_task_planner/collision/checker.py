@@ -1,9 +1,9 @@
 """Collision checking of a robot (its links and attached objects) against itself and the
 world objects of a scene, with FCL for the exact test.
 
-Pipeline per configuration: a numba kernel does the forward kinematics of every collision
-element and a conservative broad phase (bounding spheres, then oriented bounding boxes
-by separating axes, or a box-against-half-space test for planes), all for N
+Pipeline per configuration: a numba kernel (kernels.py) does the forward kinematics of
+every collision element and a conservative broad phase (bounding spheres, then oriented
+bounding boxes by separating axes, or a box-against-half-space test for planes), all for N
 configurations at once; FCL's narrow phase then runs only on the candidate pairs that
 remain, in a Python loop that stops at a configuration's first collision.
 
@@ -23,12 +23,11 @@ import math
 
 import fcl
 import numpy as np
-from numba import njit
 
 from ..description.model import Shape
+from .kernels import broad_phase, joint_tables, moving_frames
 
 KINDS = ("box", "sphere", "cylinder", "cone", "mesh", "plane")
-_EPS = 1e-9              # broad-phase slack: never let rounding drop a touching pair
 _CHUNK = 2048            # configurations per kernel call in the batch queries
 _TESSELLATION = 64       # sides of the polygon standing in for a cylinder or cone in distances
 _MESH_CACHE = {}         # (resolved filename, scale) -> _Geometry of a link mesh
@@ -36,150 +35,6 @@ _MESH_CACHE = {}         # (resolved filename, scale) -> _Geometry of a link mes
 
 class CollisionError(ValueError):
     """A shape, object, link or configuration given to the checker cannot be used."""
-
-
-# ----------------------------------------------------------------------------- kernel
-@njit(cache=True)
-def _affine(a, b, out):
-    """out = a @ b for 3x4 affine matrices (rotation | translation)."""
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
-        out[i, 3] = a[i, 0] * b[0, 3] + a[i, 1] * b[1, 3] + a[i, 2] * b[2, 3] + a[i, 3]
-
-
-@njit(cache=True)
-def _frames(q, jpre, jaxis, jint, jmo, frames, tmp):
-    """Forward kinematics of the moving frames: frame 0 is the root, frame k+1 the child
-    of movable joint k; jint[k] = (parent frame, prismatic?, column of q or -1)."""
-    for i in range(3):
-        for j in range(4):
-            frames[0, i, j] = 1.0 if i == j else 0.0
-    for k in range(jpre.shape[0]):
-        col = jint[k, 2]
-        v = jmo[k, 1]
-        if col >= 0:
-            v += jmo[k, 0] * q[col]
-        _affine(frames[jint[k, 0]], jpre[k], tmp)
-        x, y, z = jaxis[k, 0], jaxis[k, 1], jaxis[k, 2]
-        out = frames[k + 1]
-        if jint[k, 1] == 1:
-            for i in range(3):
-                for j in range(3):
-                    out[i, j] = tmp[i, j]
-                out[i, 3] = tmp[i, 3] + (tmp[i, 0] * x + tmp[i, 1] * y + tmp[i, 2] * z) * v
-        else:
-            c, s = math.cos(v), math.sin(v)
-            w = 1.0 - c
-            r00, r01, r02 = c + x * x * w, x * y * w - z * s, x * z * w + y * s
-            r10, r11, r12 = y * x * w + z * s, c + y * y * w, y * z * w - x * s
-            r20, r21, r22 = z * x * w - y * s, z * y * w + x * s, c + z * z * w
-            for i in range(3):
-                a0, a1, a2 = tmp[i, 0], tmp[i, 1], tmp[i, 2]
-                out[i, 0] = a0 * r00 + a1 * r10 + a2 * r20
-                out[i, 1] = a0 * r01 + a1 * r11 + a2 * r21
-                out[i, 2] = a0 * r02 + a1 * r12 + a2 * r22
-                out[i, 3] = tmp[i, 3]
-
-
-@njit(cache=True)
-def _obb_overlap(ra, ca, ha, rb, cb, hb, pad, rot, arot):
-    """Separating-axis test of two oriented boxes (rotation columns are the box axes);
-    box a is grown by pad. rot and arot are 3x3 scratch arrays."""
-    d0, d1, d2 = cb[0] - ca[0], cb[1] - ca[1], cb[2] - ca[2]
-    ha0, ha1, ha2 = ha[0] + pad, ha[1] + pad, ha[2] + pad
-    hb0, hb1, hb2 = hb[0], hb[1], hb[2]
-    for i in range(3):
-        for j in range(3):
-            v = ra[0, i] * rb[0, j] + ra[1, i] * rb[1, j] + ra[2, i] * rb[2, j]
-            rot[i, j] = v
-            arot[i, j] = abs(v) + 1e-12
-    t0 = ra[0, 0] * d0 + ra[1, 0] * d1 + ra[2, 0] * d2
-    t1 = ra[0, 1] * d0 + ra[1, 1] * d1 + ra[2, 1] * d2
-    t2 = ra[0, 2] * d0 + ra[1, 2] * d1 + ra[2, 2] * d2
-    # axes of a
-    if abs(t0) > ha0 + hb0 * arot[0, 0] + hb1 * arot[0, 1] + hb2 * arot[0, 2] + _EPS:
-        return False
-    if abs(t1) > ha1 + hb0 * arot[1, 0] + hb1 * arot[1, 1] + hb2 * arot[1, 2] + _EPS:
-        return False
-    if abs(t2) > ha2 + hb0 * arot[2, 0] + hb1 * arot[2, 1] + hb2 * arot[2, 2] + _EPS:
-        return False
-    # axes of b
-    if abs(t0 * rot[0, 0] + t1 * rot[1, 0] + t2 * rot[2, 0]) > \
-            ha0 * arot[0, 0] + ha1 * arot[1, 0] + ha2 * arot[2, 0] + hb0 + _EPS:
-        return False
-    if abs(t0 * rot[0, 1] + t1 * rot[1, 1] + t2 * rot[2, 1]) > \
-            ha0 * arot[0, 1] + ha1 * arot[1, 1] + ha2 * arot[2, 1] + hb1 + _EPS:
-        return False
-    if abs(t0 * rot[0, 2] + t1 * rot[1, 2] + t2 * rot[2, 2]) > \
-            ha0 * arot[0, 2] + ha1 * arot[1, 2] + ha2 * arot[2, 2] + hb2 + _EPS:
-        return False
-    # cross products a_i x b_j
-    t = (t0, t1, t2)
-    h_a = (ha0, ha1, ha2)
-    h_b = (hb0, hb1, hb2)
-    for i in range(3):
-        i1, i2 = (i + 1) % 3, (i + 2) % 3
-        for j in range(3):
-            j1, j2 = (j + 1) % 3, (j + 2) % 3
-            r_a = h_a[i1] * arot[i2, j] + h_a[i2] * arot[i1, j]
-            r_b = h_b[j1] * arot[i, j2] + h_b[j2] * arot[i, j1]
-            if abs(t[i2] * rot[i1, j] - t[i1] * rot[i2, j]) > r_a + r_b + _EPS:
-                return False
-    return True
-
-
-@njit(cache=True)
-def _broad_phase(qs, jpre, jaxis, jint, jmo, el_frame, el_local, el_center, el_half, el_radius,
-                 el_plane, world_box, pairs, pair_pad, poses, flags):
-    """For every configuration: the pose of each robot element (into poses, N x R x 3 x 4)
-    and which element pairs may touch (flags, N x P). Pair (a, b, kind): a is a robot
-    element; kind 0: b is a robot element, 1: b is world element b - R, 2: b is a plane
-    (world element b - R, el_plane = normal, -, offset)."""
-    n_frames = jpre.shape[0] + 1
-    n_robot = el_frame.shape[0]
-    n_all = el_center.shape[0]
-    frames = np.empty((n_frames, 3, 4))
-    tmp = np.empty((3, 4))
-    rot = np.empty((3, 3))
-    arot = np.empty((3, 3))
-    centers = np.empty((n_all, 3))
-    for w in range(n_all - n_robot):
-        for i in range(3):
-            centers[n_robot + w, i] = world_box[w, i, 3]
-    for n in range(qs.shape[0]):
-        _frames(qs[n], jpre, jaxis, jint, jmo, frames, tmp)
-        for e in range(n_robot):
-            g = poses[n, e]
-            _affine(frames[el_frame[e]], el_local[e], g)
-            for i in range(3):
-                centers[e, i] = (g[i, 0] * el_center[e, 0] + g[i, 1] * el_center[e, 1]
-                                 + g[i, 2] * el_center[e, 2] + g[i, 3])
-        for p in range(pairs.shape[0]):
-            a, b, kind = pairs[p, 0], pairs[p, 1], pairs[p, 2]
-            pad = pair_pad[p]
-            ok = False
-            if kind == 2:
-                w = b - n_robot
-                nx, ny, nz = el_plane[w, 0], el_plane[w, 1], el_plane[w, 2]
-                ga = poses[n, a]
-                s = nx * centers[a, 0] + ny * centers[a, 1] + nz * centers[a, 2] - el_plane[w, 4]
-                for i in range(3):
-                    s -= abs(nx * ga[0, i] + ny * ga[1, i] + nz * ga[2, i]) * el_half[a, i]
-                ok = s <= pad + _EPS
-            else:
-                dx = centers[a, 0] - centers[b, 0]
-                dy = centers[a, 1] - centers[b, 1]
-                dz = centers[a, 2] - centers[b, 2]
-                reach = el_radius[a] + el_radius[b] + pad + _EPS
-                if dx * dx + dy * dy + dz * dz <= reach * reach:
-                    if kind == 0:
-                        ok = _obb_overlap(poses[n, a], centers[a], el_half[a], poses[n, b], centers[b],
-                                          el_half[b], pad, rot, arot)
-                    else:
-                        ok = _obb_overlap(poses[n, a], centers[a], el_half[a], world_box[b - n_robot],
-                                          centers[b], el_half[b], pad, rot, arot)
-            flags[n, p] = ok
 
 
 # --------------------------------------------------------------------------- geometry
@@ -470,28 +325,7 @@ class CollisionChecker:
     # kinematics -------------------------------------------------------------------
     def _build_kinematics(self):
         """Moving frames: root, then the child of each movable joint (fixed joints folded)."""
-        model = self.model
-        self._frame_of = {model.root: 0}
-        pre, axis, ints, mo = [], [], [], []
-        for link in model.link_order[1:]:
-            j = model.parent_joint(link)
-            if not j.movable:
-                continue
-            parent, offset = model.rigidly_attached(j.parent)
-            pre.append((offset @ j.origin)[:3])
-            axis.append(j.axis)
-            if j.mimic is not None:
-                src, mult, off = j.mimic
-                col = self._col.get(src, -1)
-            else:
-                col, mult, off = self._col[j.name], 1.0, 0.0
-            ints.append((self._frame_of[parent], 1 if j.type == "prismatic" else 0, col))
-            mo.append((mult, off))
-            self._frame_of[link] = len(pre)
-        self._jpre = np.array(pre, float).reshape(-1, 3, 4)
-        self._jaxis = np.array(axis, float).reshape(-1, 3)
-        self._jint = np.array(ints, np.int64).reshape(-1, 3)
-        self._jmo = np.array(mo, float).reshape(-1, 2)
+        self._frame_of, self._jpre, self._jaxis, self._jint, self._jmo = joint_tables(self.model)
 
     def _link_frame(self, link):
         """(frame index, fixed transform frame -> link) of a link."""
@@ -504,7 +338,7 @@ class CollisionChecker:
         """Poses of the given links at q (dict link -> 4x4), by this checker's kinematics."""
         qs = self._configs(q, single=True)
         frames = np.empty((len(self._jpre) + 1, 3, 4))
-        _frames(qs[0], self._jpre, self._jaxis, self._jint, self._jmo, frames, np.empty((3, 4)))
+        moving_frames(qs[0], self._jpre, self._jaxis, self._jint, self._jmo, frames, np.empty((3, 4)))
         out = {}
         for link in links:
             f, off = self._link_frame(link)
@@ -808,9 +642,9 @@ class CollisionChecker:
         poses = np.empty((n, tb.n_robot, 3, 4))
         flags = np.empty((n, len(ps.pairs)), np.bool_)
         if len(ps.pairs) or tb.n_robot:
-            _broad_phase(qs, self._jpre, self._jaxis, self._jint, self._jmo, tb.el_frame, tb.el_local,
-                         tb.el_center, tb.el_half, tb.el_radius, tb.el_plane, tb.world_box,
-                         ps.pairs, ps.pad, poses, flags)
+            broad_phase(qs, self._jpre, self._jaxis, self._jint, self._jmo, tb.el_frame, tb.el_local,
+                        tb.el_center, tb.el_half, tb.el_radius, tb.el_plane, tb.world_box,
+                        ps.pairs, ps.pad, poses, flags)
         return _Poses(poses), flags
 
     def _touching(self, tb, poses, n, a, b, pad):

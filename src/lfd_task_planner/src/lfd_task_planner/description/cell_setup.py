@@ -145,9 +145,9 @@ def classify_pairs(checker, model, samples, seed, always_fraction=ALWAYS_FRACTIO
 
     Speed: after the first samples, a pair still undecided whose relative pose depends on
     one or two joints gets the regions of those joints where it certainly does not collide
-    (joint_space_cover.PairMemo); its samples there are counted as misses without a test. Every
-    other sample is tested with FCL as before, so the reasons are exactly those of testing
-    every sample. Which pairs get them: those whose test took `memo_cost` seconds per
+    (joint_space_cover.PairMemo); its samples there are counted as misses without a test.
+    Every other sample is tested with FCL as before, so the reasons are exactly those of
+    testing every sample. Which pairs get them: those whose test took `memo_cost` seconds per
     sample more than the cheapest pair's on the first samples. `stats`, a dict, receives the
     number of FCL-tested and certified samples."""
     links = checker.collision_links

@@ -1,7 +1,7 @@
 """Geometry of a robot's links for the cell generator's sampling: forward kinematics of
-many configurations at once (numba), the lowest point of every link above the mounting
-plane, leaf boxes that cover each link, and certified collision-free regions of a link
-pair's joint space.
+many configurations at once (the collision checker's numba kernels, collision/kernels.py),
+the lowest point of every link above the mounting plane, leaf boxes that cover each link,
+and certified collision-free regions of a link pair's joint space.
 
 Why the certified regions (`PairMemo`): a pair of links that never collides but comes
 close (a forearm and the flange in its wrist fork) passes the checker's broad phase in
@@ -17,139 +17,13 @@ each box holding its triangles' corners) hold the surface FCL's mesh test sees."
 import math
 
 import numpy as np
-from numba import njit
+
+from ..collision.kernels import frames_batch, joint_tables, leaves_overlap, overlap_batch
 
 MAX_LEVEL = {1: 10, 2: 8, 3: 6}  # joint-space boxes down to 1/2^level of each joint's range
 MAX_TESTS = 60000                # per pair
 LEAF_SIZE = (0.012, 0.05)        # m: grid cell of a mesh's leaf boxes (extent / 12 within these)
 BOX_PAD = 1e-4                   # m added to every leaf box: FCL counts touching as colliding
-
-
-# ----------------------------------------------------------------------------- kernels
-@njit(cache=True)
-def _fk(q, jparent, jpre, jaxis, jprismatic, jcol, jmimic, frames):
-    """frames[0] = root; frames[k + 1] = child frame of movable joint k (3x4 each)."""
-    for i in range(3):
-        for j in range(4):
-            frames[0, i, j] = 1.0 if i == j else 0.0
-    tmp = np.empty((3, 4))
-    for k in range(jpre.shape[0]):
-        par = frames[jparent[k]]
-        pre = jpre[k]
-        for i in range(3):
-            for j in range(4):
-                tmp[i, j] = par[i, 0] * pre[0, j] + par[i, 1] * pre[1, j] + par[i, 2] * pre[2, j]
-            tmp[i, 3] += par[i, 3]
-        v = jmimic[k, 1]
-        if jcol[k] >= 0:
-            v += jmimic[k, 0] * q[jcol[k]]
-        x, y, z = jaxis[k, 0], jaxis[k, 1], jaxis[k, 2]
-        out = frames[k + 1]
-        if jprismatic[k]:
-            for i in range(3):
-                for j in range(3):
-                    out[i, j] = tmp[i, j]
-                out[i, 3] = tmp[i, 3] + (tmp[i, 0] * x + tmp[i, 1] * y + tmp[i, 2] * z) * v
-        else:
-            c, s = math.cos(v), math.sin(v)
-            w = 1.0 - c
-            r00, r01, r02 = c + x * x * w, x * y * w - z * s, x * z * w + y * s
-            r10, r11, r12 = y * x * w + z * s, c + y * y * w, y * z * w - x * s
-            r20, r21, r22 = z * x * w - y * s, z * y * w + x * s, c + z * z * w
-            for i in range(3):
-                a0, a1, a2 = tmp[i, 0], tmp[i, 1], tmp[i, 2]
-                out[i, 0] = a0 * r00 + a1 * r10 + a2 * r20
-                out[i, 1] = a0 * r01 + a1 * r11 + a2 * r21
-                out[i, 2] = a0 * r02 + a1 * r12 + a2 * r22
-                out[i, 3] = tmp[i, 3]
-
-
-@njit(cache=True)
-def _frames_batch(qs, jparent, jpre, jaxis, jprismatic, jcol, jmimic, out):
-    for n in range(qs.shape[0]):
-        _fk(qs[n], jparent, jpre, jaxis, jprismatic, jcol, jmimic, out[n])
-
-
-@njit(cache=True)
-def _sat(ra, ca, ha, grow, rb, cb, hb, rot, arot, t):
-    """Separating-axis test of two oriented boxes in one frame (rotation columns = box
-    axes); box a grown by `grow` along each of its axes."""
-    for i in range(3):
-        for j in range(3):
-            v = ra[0, i] * rb[0, j] + ra[1, i] * rb[1, j] + ra[2, i] * rb[2, j]
-            rot[i, j] = v
-            arot[i, j] = abs(v) + 1e-9
-    d0, d1, d2 = cb[0] - ca[0], cb[1] - ca[1], cb[2] - ca[2]
-    for i in range(3):
-        t[i] = ra[0, i] * d0 + ra[1, i] * d1 + ra[2, i] * d2
-    h0, h1, h2 = ha[0] + grow, ha[1] + grow, ha[2] + grow
-    ha_ = (h0, h1, h2)
-    for i in range(3):
-        if abs(t[i]) > ha_[i] + hb[0] * arot[i, 0] + hb[1] * arot[i, 1] + hb[2] * arot[i, 2]:
-            return False
-    for j in range(3):
-        if abs(t[0] * rot[0, j] + t[1] * rot[1, j] + t[2] * rot[2, j]) > \
-                h0 * arot[0, j] + h1 * arot[1, j] + h2 * arot[2, j] + hb[j]:
-            return False
-    for i in range(3):
-        i1, i2 = (i + 1) % 3, (i + 2) % 3
-        for j in range(3):
-            j1, j2 = (j + 1) % 3, (j + 2) % 3
-            r_a = ha_[i1] * arot[i2, j] + ha_[i2] * arot[i1, j]
-            r_b = hb[j1] * arot[i, j2] + hb[j2] * arot[i, j1]
-            if abs(t[i2] * rot[i1, j] - t[i1] * rot[i2, j]) > r_a + r_b:
-                return False
-    return True
-
-
-@njit(cache=True)
-def _leaves_overlap(fa, fb, ra, ca, ha, rada, rb, cb, hb, radb, sphere_b, grow):
-    """Whether a leaf box of link a (frame fa), grown by `grow`, overlaps one of link b
-    (frame fb); sphere_b = (centre x, y, z, radius) of b's leaves in b's frame."""
-    rab = np.empty((3, 3))
-    tab = np.empty(3)
-    for i in range(3):
-        for j in range(3):
-            rab[i, j] = fa[0, i] * fb[0, j] + fa[1, i] * fb[1, j] + fa[2, i] * fb[2, j]
-        tab[i] = fa[0, i] * (fb[0, 3] - fa[0, 3]) + fa[1, i] * (fb[1, 3] - fa[1, 3]) + fa[2, i] * (fb[2, 3] - fa[2, 3])
-    nb = cb.shape[0]
-    wr = np.empty((nb, 3, 3))
-    wc = np.empty((nb, 3))
-    for k in range(nb):
-        for i in range(3):
-            wc[k, i] = rab[i, 0] * cb[k, 0] + rab[i, 1] * cb[k, 1] + rab[i, 2] * cb[k, 2] + tab[i]
-            for j in range(3):
-                wr[k, i, j] = rab[i, 0] * rb[k, 0, j] + rab[i, 1] * rb[k, 1, j] + rab[i, 2] * rb[k, 2, j]
-    sc = np.empty(3)
-    for i in range(3):
-        sc[i] = rab[i, 0] * sphere_b[0] + rab[i, 1] * sphere_b[1] + rab[i, 2] * sphere_b[2] + tab[i]
-    rot, arot, t = np.empty((3, 3)), np.empty((3, 3)), np.empty(3)
-    g = grow * 1.7320508075688772
-    for i in range(ca.shape[0]):
-        dx, dy, dz = ca[i, 0] - sc[0], ca[i, 1] - sc[1], ca[i, 2] - sc[2]
-        reach = rada[i] + sphere_b[3] + g
-        if dx * dx + dy * dy + dz * dz > reach * reach:
-            continue
-        for k in range(nb):
-            dx, dy, dz = ca[i, 0] - wc[k, 0], ca[i, 1] - wc[k, 1], ca[i, 2] - wc[k, 2]
-            reach = rada[i] + radb[k] + g
-            if dx * dx + dy * dy + dz * dz > reach * reach:
-                continue
-            if _sat(ra[i], ca[i], ha[i], grow, wr[k], wc[k], hb[k], rot, arot, t):
-                return True
-    return False
-
-
-@njit(cache=True)
-def _overlap_batch(qs, grows, jparent, jpre, jaxis, jprismatic, jcol, jmimic, frame_a, frame_b, ra, ca, ha, rada,
-                   rb, cb, hb, radb, sphere_b, out):
-    """out[n]: the leaf boxes of link a (moving frame frame_a, grown by grows[n]) and b
-    overlap at configuration qs[n]."""
-    frames = np.empty((jpre.shape[0] + 1, 3, 4))
-    for n in range(qs.shape[0]):
-        _fk(qs[n], jparent, jpre, jaxis, jprismatic, jcol, jmimic, frames)
-        out[n] = _leaves_overlap(frames[frame_a], frames[frame_b], ra, ca, ha, rada, rb, cb, hb, radb, sphere_b,
-                                 grows[n])
 
 
 def subdivide(vertices, faces, max_edge):
@@ -258,30 +132,8 @@ class LinkGeometry:
         self._support = None
 
     def _kinematics(self):
-        model = self.model
-        col = {n: i for i, n in enumerate(model.joint_names)}
-        self.frame_of = {model.root: 0}
-        parent, pre, axis, prismatic, cols, mimic = [], [], [], [], [], []
-        for link in model.link_order[1:]:
-            j = model.parent_joint(link)
-            if not j.movable:
-                continue
-            moving, offset = model.rigidly_attached(j.parent)
-            parent.append(self.frame_of[moving])
-            pre.append((offset @ j.origin)[:3])
-            axis.append(j.axis)
-            prismatic.append(j.type == "prismatic")
-            if j.mimic is not None:
-                src, mult, off = j.mimic
-                cols.append(col.get(src, -1))
-                mimic.append((mult, off))
-            else:
-                cols.append(col[j.name])
-                mimic.append((1.0, 0.0))
-            self.frame_of[link] = len(pre)
-        self._kin = (np.array(parent, np.int64), np.array(pre, float).reshape(-1, 3, 4),
-                     np.array(axis, float).reshape(-1, 3), np.array(prismatic, np.bool_),
-                     np.array(cols, np.int64), np.array(mimic, float).reshape(-1, 2))
+        self.frame_of, *kin = joint_tables(self.model)
+        self._kin = tuple(kin)      # (jpre, jaxis, jint, jmo), the collision checker's kinematics
 
     @property
     def support(self):
@@ -298,8 +150,8 @@ class LinkGeometry:
     def frames(self, qs):
         """(N, frames, 3, 4) moving frames at each configuration."""
         qs = np.ascontiguousarray(np.atleast_2d(qs), float)
-        out = np.empty((len(qs), len(self._kin[1]) + 1, 3, 4))
-        _frames_batch(qs, *self._kin, out)
+        out = np.empty((len(qs), len(self._kin[0]) + 1, 3, 4))
+        frames_batch(qs, *self._kin, out)
         return out
 
     def lowest_points(self, qs):
@@ -338,9 +190,9 @@ class LinkGeometry:
         ra, ca, ha, rada, _ = self.leaves(a)
         rb, cb, hb, radb, sphere_b = self.leaves(b)
         out = np.zeros(len(qs), np.bool_)
-        _overlap_batch(qs, np.ascontiguousarray(grows, float), *self._kin,
-                       self.frame_of[self.model.rigidly_attached(a)[0]], self.frame_of[self.model.rigidly_attached(b)[0]],
-                       ra, ca, ha, rada, rb, cb, hb, radb, sphere_b, out)
+        overlap_batch(qs, np.ascontiguousarray(grows, float), *self._kin,
+                      self.frame_of[self.model.rigidly_attached(a)[0]], self.frame_of[self.model.rigidly_attached(b)[0]],
+                      ra, ca, ha, rada, rb, cb, hb, radb, sphere_b, out)
         return out
 
     def overlap(self, a, b, q, grow=0.0):
@@ -350,7 +202,7 @@ class LinkGeometry:
         rb, cb, hb, radb, sphere_b = self.leaves(b)
         fa = frames[self.frame_of[self.model.rigidly_attached(a)[0]]]
         fb = frames[self.frame_of[self.model.rigidly_attached(b)[0]]]
-        return bool(_leaves_overlap(fa, fb, ra, ca, ha, rada, rb, cb, hb, radb, sphere_b, float(grow)))
+        return bool(leaves_overlap(fa, fb, ra, ca, ha, rada, rb, cb, hb, radb, sphere_b, float(grow)))
 
     def size(self, link):
         """Largest distance of the link's geometry (its leaf boxes) from its own frame origin."""
