@@ -33,6 +33,8 @@ add_message_files(
   Octomap.msg
   OctomapWithPose.msg
   OrientationConstraint.msg
+  PlannedSceneEvent.msg
+  PlannedTask.msg
   PlanningScene.msg
   PlanningSceneComponents.msg
   PlanningSceneWorld.msg
