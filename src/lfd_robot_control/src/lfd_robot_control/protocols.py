@@ -6,6 +6,7 @@ import importlib
 from dataclasses import dataclass
 
 from .abb_rapid.client import AbbBackend
+from .kuka_rsi.client import RsiBackend
 from .motoros.client import MotomanBackend
 from .ros_industrial.download import DownloadBackend
 from .ros_industrial.streaming import SimpleMessageBackend
@@ -41,6 +42,9 @@ PROTOCOLS = {p.name: p for p in (
              ("max_points", "path_tolerance", "long_trajectories", "j23_coupled"), "abb_rapid:AbbController"),
     Protocol("motoros", MotomanBackend, "Yaskawa Motoman YRC1000 / DX200 / DX100 / FS100 with MotoROS (GP8, ...)",
              ("robot_id", "busy_margin", "enable_timeout", "pulses_per_rad"), "motoros:MotorosController"),
+    Protocol("kuka_rsi", RsiBackend, "KUKA KRC4 running kuka_rsi_hw_interface's RSI program (KR 6, KR 10, ...): "
+             "XML over UDP, this side listens (rsi/listen_address, rsi/listen_port)", (),
+             "kuka_rsi:KukaRsiController"),
 )}
 
 
