@@ -12,8 +12,12 @@ its preview plays with the stages named; Execute moves the robot (live joint_sta
 place out of reach shows the planner's message at its keyframe. A screenshot is kept
 (the test's tmp dir; with LFD_UPDATE_DOCS=1 also docs/web_twin.png for the README).
 
-Without a browser: the HTTP side (rights in config.json, only the URDF's meshes are
-served, no path escapes, the token with its cookie).
+Without a browser: the HTTP side (rights in config.json, only the visual meshes of the
+robot the page draws are served, no path escapes, the token with its cookie) and the
+choice of that robot (the display description: the cell's xacro with use_meshes:=true when
+the vendor's meshes are on ROS_PACKAGE_PATH, robot_description otherwise). With
+../shared/ros-industrial there, a twin with the defaults draws the GP8 with its vendor's
+meshes, moved by joint_states as the planner's model moves (screenshot vendor_meshes.png).
 
 Skipped, with the reason, only when Chromium cannot start.
 """
@@ -100,9 +104,9 @@ def twin(ros_master, rospy_client, tmp_path_factory):
                   [ns, "_port:=0", "_profile:=operator", f"_scene_file:={SCENE}", "_recording_services:=true",
                    f"_task_library:={tmp_path_factory.mktemp('wt_tasks')}"], name="wt_twin")]
     meshes = (SUPPORT / "motoman_gp8_support").is_dir()
-    if meshes:      # the GP8 drawn with its vendor's visual meshes (only this twin: no planner there)
-        rospy.set_param("/gp8_meshes/robot_description",
-                        expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro", use_meshes="true"))
+    if meshes:      # the cell's robot_description as the planner has it (primitives); the
+        # vendor's support package on the twin's ROS_PACKAGE_PATH: the page draws its meshes
+        cell_params(rospy, "/gp8_meshes", "gp8")
     others = [Node(ros_master, "lfd_bridge", "web_twin_node", [ns, "__name:=wt_recorder", "_port:=0"], name="wt_rec"),
               Node(ros_master, "lfd_bridge", "web_twin_node",
                    ["__ns:=/irb1600", "__name:=wt_irb", "_port:=0", "_token:=s3cret",
@@ -172,7 +176,67 @@ def test_http_rights_meshes_and_token(twin):
     assert status == 200 and body == (REPO / "robots/irb1600/meshes/collision/base_link_hull.stl").read_bytes()
     assert get(ports["irb"], "/package/lfd_robots/irb1600/config/irb1600.srdf", {"Cookie": cookie})[0] == 404
     assert get(ports["irb"], "/robot_description", {"Cookie": "lfd_token=guess"})[0] == 401
+    assert get(ports["irb"], "/visual_description")[0] == 401
+    # the page may plan when it may call the planner (it calls compute_motion_plan_from_task itself)
+    assert op["planner_service"] == rec["planner_service"] == "/gp8/compute_motion_plan_from_task"
+    # without the vendor's support package: robot_description is drawn, and config.json says why
+    assert not rec["display"]["vendor_meshes"] and rec["display"]["source"] == "robot_description", rec["display"]
+    if not (SUPPORT / "motoman_gp8_support").is_dir() or "shared" not in os.environ.get("ROS_PACKAGE_PATH", ""):
+        assert "motoman_gp8_support is not on ROS_PACKAGE_PATH" in rec["display"]["reason"], rec["display"]
+    assert get(ports["recorder"], "/visual_description")[1] == get(ports["recorder"], "/robot_description")[1]
+    assert get(ports["recorder"], "/package/motoman_gp8_support/meshes/visual/gp8_base_link.stl")[0] == 404
 
+
+def test_display_description_is_chosen_from_the_cell_when_its_meshes_resolve():
+    """Without ROS: the display description of each cell is its xacro with use_meshes:=true
+    when the vendor's package is on the package path (same links and joints as the
+    planner's robot_description), robot_description otherwise; a given description of
+    another robot is refused, naming the parameter and the joint."""
+    import rospkg
+    from lfd_bridge.web_twin import DisplayError, choose_display, kinematics_difference, _urdf_root
+    plain = rospkg.RosPack(ros_paths=[str(REPO / "robots")])
+    for cell, package in (("gp8", "motoman_gp8_support"), ("irb1600", "abb_irb1600_support")):
+        urdf = expand_xacro(REPO / f"robots/{cell}/urdf/{cell}_cell.xacro")
+        text, info = choose_display(urdf, plain.get_path)
+        assert text == urdf and not info["vendor_meshes"], info
+        assert info["reason"].endswith(f"package {package} is not on ROS_PACKAGE_PATH (add the folder that holds it "
+                                       f"for the vendor's meshes)"), info
+        assert choose_display(urdf, plain.get_path, visual_xacro="")[1]["reason"].startswith("~visual_xacro is off")
+        if not (SUPPORT / package).is_dir():
+            continue
+        vendor = rospkg.RosPack(ros_paths=[str(REPO / "robots"), str(SUPPORT)])
+        text, info = choose_display(urdf, vendor.get_path)
+        assert info["vendor_meshes"] and info["packages"] == [package] and info["meshes"] == 7, info
+        assert f"package://{package}/" in text and f"package://{package}/" not in urdf
+        assert kinematics_difference(_urdf_root(text, "x"), _urdf_root(urdf, "y")) is None
+        other = text.replace('name="joint_3', 'name="joint_3x')
+        with pytest.raises(DisplayError, match=r"~visual_description: not the robot of robot_description: "
+                                               r"it has no joint 'joint_3"):
+            choose_display(urdf, vendor.get_path, visual_description=other)
+        if cell == "gp8":
+            moved = text.replace('rpy="0 0 0" xyz="0.040 0 0"', 'rpy="0 0 0" xyz="0.041 0 0"')
+            assert moved != text
+            with pytest.raises(DisplayError, match=r"joint 'joint_2_l': origin xyz 0.041 0 0 here, 0.04 0 0 in "
+                                                   r"robot_description"):
+                choose_display(urdf, vendor.get_path, visual_description=moved)
+    with pytest.raises(DisplayError, match=r"~visual_xacro /nowhere.xacro: no such file"):
+        choose_display(urdf, plain.get_path, visual_xacro="/nowhere.xacro")
+    with pytest.raises(DisplayError, match=r"~visual_description: not a URDF"):
+        choose_display(urdf, plain.get_path, visual_description="<sdf/>")
+
+
+def test_a_given_display_description_of_another_robot_stops_the_node(twin, rosrun):
+    """~visual_description with other joints than robot_description: the node stops at its
+    start, naming the parameter and the joint (a page would draw a robot joint_states
+    cannot move)."""
+    rospy = twin["rospy"]
+    urdf = rospy.get_param("/gp8/robot_description")
+    rospy.set_param("/gp8/wt_bad/visual_description", urdf.replace('name="joint_5_b"', 'name="wrist"'))
+    node = rosrun("lfd_bridge", "web_twin_node", "__ns:=/gp8", "__name:=wt_bad", "_port:=0",
+                  "_recording_services:=false", name="wt_bad")
+    assert wait_until(lambda: not node.alive(), 30), node.log_text()
+    assert "web_twin_node: ~visual_description: not the robot of robot_description: it has no joint " \
+           "'joint_5_b' (robot_description has)" in node.log_text(), node.log_text()
 
 # -- the browser ------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
@@ -681,14 +745,41 @@ def test_the_view_shows_every_object_labelled_and_the_controls_beside_it(twin, b
     # without the vendor's support package the cell's URDF has primitives only
     stats = page.twin("robotMeshes()")
     assert stats["requested"] == 0 and stats["primitives"] >= 10, stats
+    assert stats["display"]["vendor_meshes"] is False
 
 
 def test_the_robot_is_drawn_with_its_vendors_meshes(twin, browser, tmp_path):
+    """A twin with the defaults, the cell's robot_description (primitives, as the planner
+    has it) and the vendor's support package on its ROS_PACKAGE_PATH: the page draws the
+    GP8 with the vendor's 7 visual STL meshes, which joint_states move as the planner's
+    model moves; only those meshes are served (not the collision meshes)."""
     if "meshes" not in twin["ports"]:
         pytest.skip(f"the vendors' support packages are not at {SUPPORT}")
-    page = open_page(browser, f"http://127.0.0.1:{twin['ports']['meshes']}/")
+    rospy, port = twin["rospy"], twin["ports"]["meshes"]
+    config = json.loads(get(port, "/config.json")[1])
+    assert config["display"]["vendor_meshes"] and config["display"]["packages"] == ["motoman_gp8_support"], config
+    assert "gp8_cell.xacro with use_meshes:=true" in config["display"]["source"]
+    assert b"package://motoman_gp8_support/" in get(port, "/visual_description")[1]
+    assert b"package://motoman_gp8_support/" not in get(port, "/robot_description")[1]   # the planner's: primitives
+    assert "planning keeps robot_description" in rospy.get_param("/gp8_meshes/wt_meshes/display")
+    stl = "meshes/visual/gp8_link_2_l.stl"
+    status, body, _ = get(port, f"/package/motoman_gp8_support/{stl}")
+    assert status == 200 and body == (SUPPORT / "motoman_gp8_support" / stl).read_bytes()
+    assert get(port, "/package/motoman_gp8_support/meshes/collision/gp8_link_2_l.stl")[0] == 404
+    assert get(port, "/package/motoman_gp8_support/package.xml")[0] == 404
+    page = open_page(browser, f"http://127.0.0.1:{port}/")
     stats = page.twin("robotMeshes()")
     assert stats["requested"] == 7 and stats["loaded"] == 7 and not stats["failed"], stats
+    # joint_states move the drawn robot as they move the planner's model
+    from lfd_task_planner.robot_model import RobotModel
+    from sensor_msgs.msg import JointState
+    q = {"joint_1_s": 0.6, "joint_2_l": 0.3, "joint_3_u": -0.4, "joint_4_r": 0.5, "joint_5_b": -0.7, "joint_6_t": 1.1}
+    pub = rospy.Publisher("/gp8_meshes/joint_states", JointState, queue_size=1, latch=True)
+    pub.publish(JointState(name=list(q), position=list(q.values())))
+    tool = RobotModel.from_xml(rospy.get_param("/gp8_meshes/robot_description")).link_transforms(q)["tool0"][:3, 3]
+    page.wait(lambda: np.allclose(page.twin("linkPosition('tool0')"), tool, atol=1e-6), 15,
+              f"tool0 is not drawn at {tool} after joint_states")
     browser.save_screenshot(str(tmp_path / "vendor_meshes.png"))
+    pub.unregister()
     logs = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
     assert not logs, logs

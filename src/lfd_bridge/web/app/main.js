@@ -1112,10 +1112,16 @@ async function main() {
   S.session = new Session(`${location.host}${S.config.namespace}`);
   if (query.get('fresh') === '1') S.session.clear();           // ?fresh=1: a new demonstration in this tab
   $('execute').hidden = !S.config.can_execute;
-  const urdf = await (await fetch('/robot_description')).text();
+  // the robot as drawn: the display description (the vendor's visual meshes when the node
+  // found them, else robot_description itself; config.display says which and why), with
+  // robot_description's primitives for a mesh that cannot be loaded
+  const display = S.config.display || {};
+  const [urdf, primitives] = await Promise.all([
+    fetch(S.config.visual_description || '/robot_description').then((r) => r.text()),
+    display.vendor_meshes ? fetch('/robot_description').then((r) => r.text()) : null]);
   S.labels = new Labels($('view'));
-  S.robot = new Robot(urdf);
-  S.ghost = new Robot(urdf, { opacity: 0.45, tint: 0x3d8bff });
+  S.robot = new Robot(urdf, { fallback: primitives });
+  S.ghost = new Robot(urdf, { opacity: 0.45, tint: 0x3d8bff, fallback: primitives });
   S.ghost.root.visible = false;
   world.add(S.robot.root, S.ghost.root);
   await Promise.all([S.robot.ready, S.ghost.ready]);
@@ -1247,7 +1253,14 @@ window.lfdTwin = {
       return { id: o.id, movable: o.movable, ...window.lfdTwin.project(p.x, p.y, p.z), hidden: hidden.includes(o.id) };
     });
   },
-  robotMeshes() { return S.robot ? S.robot.meshStats() : null; },
+  robotMeshes() { return S.robot ? { ...S.robot.meshStats(), display: S.config.display } : null; },
+  // where a link of the drawn robot is, in the ROS frame (base_link)
+  linkPosition(name) {
+    const link = S.robot && S.robot.link(name);
+    if (!link) return null;
+    const m = linkPose(S.robot, link);
+    return [m.elements[12], m.elements[13], m.elements[14]];
+  },
   objects() { return [...S.objects.values()].map((o) => ({ id: o.id, movable: o.movable })); },
   pose(id) {
     const o = S.objects.get(id);

@@ -1,7 +1,9 @@
 // The robot of a URDF as three.js objects: links with their visual geometry (box, cylinder,
 // sphere, STL / Collada meshes from package:// URLs, served by the web twin node under
 // /package/, loaded with three.js's own STLLoader and ColladaLoader; a mesh that cannot be
-// loaded is drawn as the link's collision primitive, if it has one), joints (revolute, continuous, prismatic, fixed; mimic) that setJoints() moves.
+// loaded is drawn as the link's collision primitive, if it has one, else as the primitives
+// of the same link in the `fallback` URDF: robot_description when this is the display
+// description), joints (revolute, continuous, prismatic, fixed; mimic) that setJoints() moves.
 // Everything is in the ROS frame (x forward, z up); the caller puts the robot under a group
 // that turns ROS axes into three.js axes.
 import * as THREE from 'three';
@@ -51,10 +53,15 @@ function loadMesh(url) {
 }
 
 export class Robot {
-  constructor(xmlText, { opacity = 1.0, tint = null } = {}) {
+  constructor(xmlText, { opacity = 1.0, tint = null, fallback = null } = {}) {
     const doc = new DOMParser().parseFromString(xmlText, 'application/xml');
     const robot = doc.querySelector('robot');
     if (!robot) throw new Error('robot_description is not a URDF');
+    // links of the fallback URDF (robot_description) by name: their primitives stand in
+    // for a mesh that cannot be loaded
+    this.fallbackLinks = new Map();
+    const other = fallback ? new DOMParser().parseFromString(fallback, 'application/xml').querySelector('robot') : null;
+    for (const l of other ? other.querySelectorAll(':scope > link') : []) this.fallbackLinks.set(l.getAttribute('name'), l);
     this.name = robot.getAttribute('name');
     this.root = new THREE.Group();
     this.root.name = `robot:${this.name}`;
@@ -166,9 +173,11 @@ export class Robot {
         this.meshes.failed.push(url);
         console.warn(`mesh ${url}: ${err && err.message || err}; drawn as the link's collision primitive`);
         group.remove(holder);
-        for (const c of link ? link.querySelectorAll(':scope > collision') : []) {
-          if (!c.querySelector(':scope > geometry > mesh')) this.addVisual(group, c, null, material);
-        }
+        const primitive = (e) => !e.querySelector(':scope > geometry > mesh');
+        let stand = link ? [...link.querySelectorAll(':scope > collision')].filter(primitive) : [];
+        const same = link && this.fallbackLinks.get(link.getAttribute('name'));
+        if (!stand.length && same) stand = [...same.querySelectorAll(':scope > visual')].filter(primitive);
+        for (const c of stand) this.addVisual(group, c, null, material);
       }));
     }
   }
