@@ -151,3 +151,17 @@ def test_bad_input_is_named():
         f.feedback(21.0, float("nan"), JOINTS, [0.0] * 3)
     with pytest.raises(FollowerError, match="tolerance must be a positive number"):
         ExecutionFollower(tolerance=0.0)
+
+
+def test_a_plan_that_arrives_after_its_execution_started_is_followed():
+    """planned_task and executing are two topics: the start may come first."""
+    f = ExecutionFollower(start_time=0.0)
+    plan = make_plan(stamp=10.0)
+    assert "no plan has been received" in started(f, plan, stamp=20.0).message
+    assert "following its execution, which started before the plan arrived" in f.set_plan(plan)
+    assert [c.event.kind for c in fb(f, plan, 0.5 + 0.95, 21.0).changes] == [ATTACH, DETACH]
+    # a plan made after a trajectory started is not that trajectory's plan
+    g = ExecutionFollower(start_time=0.0)
+    later = make_plan(stamp=25.0)
+    started(g, later, stamp=20.0)
+    assert "following" not in g.set_plan(later) and fb(g, later, 0.5 + 0.95, 21.0).changes == []

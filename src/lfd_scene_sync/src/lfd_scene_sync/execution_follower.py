@@ -6,7 +6,9 @@ joint of the server, the times possibly the plan's shifted by a constant for the
 the first point; empty after a stop) and how far it is (`feedback_states`: the trajectory
 time now, the robot's actual positions). `ExecutionFollower` puts the three together:
 
-- `set_plan(plan)`: the last plan; only an execution of this plan is followed.
+- `set_plan(plan)`: the last plan; only an execution of this plan is followed (also one that
+  started before the plan arrived, when the plan is older than that start: the plan and the
+  executing trajectory come on two topics, in no set order).
 - `executing(stamp, names, times, positions)`: an execution starts (or a stop, when empty). It
   is followed when it is the last plan point by point (every plan joint within
   `match_tolerance`, the times the plan's shifted by one constant), else ignored with the
@@ -150,6 +152,7 @@ class ExecutionFollower:
         self.active = None
         self._final_after = None        # stamp after which the standing state is reported
         self._last_actual = None
+        self._unmatched = None          # (stamp, names, times, positions) of the last ignored start
 
     # the plan ------------------------------------------------------------------------------
     def set_plan(self, plan):
@@ -158,8 +161,20 @@ class ExecutionFollower:
         self.plan = plan
         if plan is None:
             return "no plan to follow"
-        return (f"plan of {len(plan.times)} points, {plan.times[-1]:.2f} s, {len(plan.events)} scene events "
+        text = (f"plan of {len(plan.times)} points, {plan.times[-1]:.2f} s, {len(plan.events)} scene events "
                 f"({', '.join(f'{e.kind} {e.object_id}' for e in plan.events) or 'none'})")
+        # the plan may arrive after its execution started (two topics, no order between them)
+        pending, self._unmatched = self._unmatched, None
+        if pending is not None and self.active is None and pending[0] >= plan.stamp:
+            try:
+                shift, pos = self.match(plan, *pending[1:])
+            except FollowerError:
+                return text
+            self.active = _Execution(plan, pending[0], list(pending[1]), np.asarray(pending[2], float), pos, shift)
+            self._final_after = None
+            text += (f"; following its execution, which started before the plan arrived ({len(plan.times)} "
+                     f"points, {shift:+.3f} s shift)")
+        return text
 
     # the control server's executing trajectory ---------------------------------------------
     def match(self, plan, names, times, positions):
@@ -222,6 +237,10 @@ class ExecutionFollower:
             except FollowerError as exc:
                 why = f"it is not the last plan ({exc})"
         prefix = up.message + "; " if up.message else ""
+        self._unmatched = None
+        if why and not (self.start_time is not None and stamp < self.start_time):
+            # kept: the plan it is may still be on its way (see set_plan)
+            self._unmatched = (stamp, list(names), list(times), [list(p) for p in positions])
         if why:
             up.message = f"{prefix}executing trajectory of {len(times)} points ignored: {why}"
             return up
