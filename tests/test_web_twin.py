@@ -565,14 +565,20 @@ def test_demonstrate_plan_execute_twice_in_one_session_from_where_the_robot_stan
 
 def test_demo_web_prints_the_twin_url(tmp_path):
     """scripts/demo.sh --web: the demo starts the cell's web twin and prints its URL; the
-    page is served there with the operator profile; Ctrl-C stops everything."""
+    page is served there with the operator profile, the GP8 drawn with its vendor's meshes
+    when the support package is on ROS_PACKAGE_PATH (../shared/ros-industrial, if here);
+    Ctrl-C stops everything."""
     import os
     import signal
     import subprocess
     import sys
+    vendor = (SUPPORT / "motoman_gp8_support").is_dir()
+    env = dict(os.environ)
+    if vendor:
+        env["ROS_PACKAGE_PATH"] = f"{SUPPORT}:{env.get('ROS_PACKAGE_PATH', '')}"
     proc = subprocess.Popen([sys.executable, "-m", "lfd_demo.demo", "--robots", "gp8", "--web",
                              "--report", str(tmp_path / "report")], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True, env=env)
     lines = []
     try:
         url = None
@@ -589,6 +595,12 @@ def test_demo_web_prints_the_twin_url(tmp_path):
         config = json.loads(get(port, "/config.json")[1])
         assert config["namespace"] == "/gp8" and config["can_execute"]
         assert b"importmap" in get(port, "/")[1]
+        assert config["display"]["vendor_meshes"] is vendor, config["display"]
+        line = proc.stdout.readline()
+        lines.append(line)
+        said = ("the robot with 7 visual meshes of motoman_gp8_support" if vendor else
+                "robot_description (0 visual meshes): the cell ")
+        assert line.startswith(f"[demo] /gp8: web twin: the page draws {said}"), "".join(lines)
     finally:
         os.killpg(proc.pid, signal.SIGINT)
         rest = proc.communicate(timeout=60)[0]

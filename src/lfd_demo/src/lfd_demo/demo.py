@@ -123,7 +123,9 @@ class Cell:
     def start_web_twin(self):
         """The cell's web twin (lfd_bridge web_twin_node) on a free port of 127.0.0.1, with
         the operator profile (its Execute button) and the workcell's task origin; it records
-        through this cell's bridge."""
+        through this cell's bridge. It draws the robot with the vendor's visual meshes when
+        the support package is on ROS_PACKAGE_PATH (the cell's xacro with use_meshes:=true),
+        else the primitives the planner has; the second line says which."""
         import rospy
         node = self.hosts.node(self.master, "lfd_bridge", "web_twin_node",
                                [f"__ns:={self.ns}", f"_port:={free_port()}", "_profile:=operator",
@@ -132,6 +134,7 @@ class Cell:
         node.wait_for_service(f"{self.ns}/web_twin/ready", timeout=60)
         self.web_url = rospy.get_param(f"{self.ns}/web_twin/url")
         progress(f"{self.ns}: web twin at {self.web_url} (open it in a browser; profile operator)")
+        progress(f"{self.ns}: web twin: {rospy.get_param(f'{self.ns}/web_twin/display', 'robot_description')}")
 
     def describe(self):
         if self.controller == "simulated":
