@@ -96,6 +96,7 @@ class Cell:
             control = [ns, "_backend:=simple_message", f"_motion_port:={self.ports[0]}",
                        f"_state_port:={self.ports[1]}"]
         specs = [("lfd_scene_sync", "scene_server_node", [ns]),
+                 ("lfd_scene_sync", "scene_follower_node", [ns]),
                  ("lfd_task_planner", "kinematics_node", [ns]),
                  ("lfd_task_planner", "task_planner_node", [ns, f"_grasp_data:={self.grasp}"]),
                  ("lfd_robot_control", "control_server_node", control),
@@ -107,7 +108,8 @@ class Cell:
             node = self.hosts.node(self.master, pkg, exe, args, name=f"{exe}_{self.name}").start()
             self.nodes.append(node)
         servers = [n for n in self.nodes if n.executable != "sim_controller_node"]
-        for node, service in zip(servers, ["get_planning_scene", "compute_ik", "compute_motion_plan_from_task",
+        for node, service in zip(servers, ["get_planning_scene", "scene_follower_node/ready", "compute_ik",
+                                           "compute_motion_plan_from_task",
                                               "joint_path_command", None, "start_recording"]):
             if service:
                 node.wait_for_service(f"{self.ns}/{service}", timeout=180)
@@ -116,7 +118,8 @@ class Cell:
         if self.web:
             self.start_web_twin()
         w = self.hosts.where
-        progress(f"{self.ns}: scene server, kinematics, task planner{w('task_planner_node')}, control server "
+        progress(f"{self.ns}: scene server and its follower, kinematics, task planner{w('task_planner_node')}, "
+                 f"control server "
                  f"({self.describe()}){w('control_server_node')}, bridge on {self.hosts.bridge_ip}:{self.port}"
                  f"{w('tcp_bridge_node')}")
 
@@ -270,6 +273,32 @@ def execute(cell, trajectory, timeout_margin=30.0):
     return times, positions, list(trajectory.joint_names)
 
 
+def scene_placements(cell, targets, timeout=10.0):
+    """Where the cell's scene server shows each box once scene_follower_node has applied the
+    execution (nothing attached, every box near its place pose; waits up to `timeout` s):
+    object -> (position error m, rotation error rad)."""
+    import rospy
+    from lfd_msgs.msg import PlanningSceneComponents as C
+    from lfd_msgs.srv import GetPlanningScene
+    from lfd_task_planner.task.scene_messages import pose_matrix
+    from lfd_task_planner.transforms import rotation_angle_between
+    get = rospy.ServiceProxy(f"{cell.ns}/get_planning_scene", GetPlanningScene)
+    deadline = time.monotonic() + timeout
+    while True:
+        s = get(components=C(components=C.WORLD_OBJECT_GEOMETRY | C.ROBOT_STATE_ATTACHED_OBJECTS)).scene
+        world = {o.id: pose_matrix(o.pose) for o in s.world.collision_objects}
+        held = [a.object.id for a in s.robot_state.attached_collision_objects]
+        errors = {k: (float(np.linalg.norm(world[k][:3, 3] - t[:3, 3])), rotation_angle_between(world[k][:3, :3], t[:3, :3]))
+                  for k, t in targets.items() if k in world}
+        if not held and len(errors) == len(targets) and all(e[0] <= 1e-3 for e in errors.values()):
+            return errors
+        if time.monotonic() > deadline:
+            raise Failure(f"{cell.ns}: the planning scene did not follow the execution within {timeout:.0f} s: "
+                          + (f"still attached {held}; " if held else "")
+                          + ", ".join(f"{k} {e[0] * 1000:.1f} mm from its place" for k, e in errors.items()))
+        time.sleep(0.1)
+
+
 def placements_from_execution(model, tcp, trajectory, segments, ex_times, ex_positions, objects):
     """Where each box ended, from the executed joint states: the hand takes a box at the end
     of its 'close' stage and lets go at the end of 'release' (found in the executed motion
@@ -378,6 +407,11 @@ def run(cells, keep=False, report_dir=None, controller="simulated", hosts=None, 
             planned_q = np.array([p.positions for p in plan.trajectory.points])
             clearance, pair = report.arm_clearance(planner.model, planner.checker.checker._allowed, objects,
                                                    names, planned_q, events_at, planner.gripper_links)
+            in_scene = scene_placements(cell, {kf.object: origin @ pose_to_matrix(kf.position, kf.orientation)
+                                               for kf in task.keyframes[1::2]})
+            progress(f"{cell.ns}: the planning scene followed the execution: every box where it was set down "
+                     f"(at most {max(e[0] for e in in_scene.values()) * 1000:.3f} mm from its place pose), "
+                     f"nothing attached")
             cell.result.update(final=final, placement=(worst_p, worst_r), clearance=(clearance, pair))
             rows.append((cell.name, plan.planning_seconds, plan.trajectory.points[-1].time_from_start.to_sec(),
                          len(plan.trajectory.points), clearance, worst_p, worst_r))

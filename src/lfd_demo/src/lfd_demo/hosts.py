@@ -23,6 +23,7 @@ from .processes import Node, host_env
 ROLES = {
     "tcp_bridge_node": "A",
     "scene_server_node": "B",
+    "scene_follower_node": "B",
     "kinematics_node": "B",
     "task_planner_node": "B",
     "control_server_node": "C",
