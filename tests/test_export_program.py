@@ -422,6 +422,12 @@ def test_node_exports_the_report_yaml_without_a_master(exported, tmp_path):
     refused = subprocess.run(["rosrun", "lfd_task_planner", "export_program", "--cell", "irb1600", "--plan",
                               str(path), "--format", "inform", "--out", str(tmp_path / "irb.JBI")],
                              capture_output=True, text=True, timeout=300, env=env)
+    # an ABB cell runs RAPID: INFORM needs --any-vendor, and then the pulse ratios it lacks
+    assert refused.returncode == 1 and "runs rapid, not inform" in refused.stderr, refused.stderr
+    assert "--any-vendor" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+    refused = subprocess.run(["rosrun", "lfd_task_planner", "export_program", "--cell", "irb1600", "--plan",
+                              str(path), "--format", "inform", "--any-vendor", "--out", str(tmp_path / "irb.JBI")],
+                             capture_output=True, text=True, timeout=300, env=env)
     assert refused.returncode == 1 and "pulse ratios" in refused.stderr
     assert not (tmp_path / "irb.JBI").exists()
 

@@ -35,7 +35,7 @@ ARMS = {
     "irb2400": ("abb_irb2400_support/urdf/irb2400.urdf", "abb_irb2400_support/urdf/irb2400.xacro", "abb_rapid",
                 "plans"),
     "kr6": ("kuka_kr6_support/urdf/kr6r900sixx_macro.xacro", "kuka_kr6_support/urdf/kr6r900sixx.xacro",
-            "ros_industrial", "plans"),
+            "kuka_rsi", "plans"),
     "lrmate": ("fanuc_lrmate200ic_support/urdf/lrmate200ic.xacro", "fanuc_lrmate200ic_support/urdf/lrmate200ic.xacro",
                "ros_industrial", "plans"),
 }

@@ -74,10 +74,10 @@ def _urdf_without_tool0(path):
 
 @pytest.mark.parametrize("case, expected", [
     ("tip_flange", "like an x-out ROS-I flange"),
-    ("tip_missing", "the tip link 'tool9' is not in"),
+    ("tip_missing", "has no link 'tool9'"),
     ("already_a_cell", "already carries a tool with joints"),
     ("unknown_gripper", "unknown gripper 'vacuum'"),
-    ("no_tool0", "has no link 'tool0'"),
+    ("no_tool0", "is not an arm that generate_cell can use"),
     ("not_on_path", "is not on ROS_PACKAGE_PATH"),
     ("unknown_macro", "the project's gripper macro is lfd_two_finger_gripper"),
     ("wrong_macro", "macro 'gp8' is not defined"),

@@ -14,14 +14,14 @@ import yaml
 def cell_files(ref):
     """The files of a cell (a folder such as robots/gp8 or what generate_cell wrote, a
     package:// URI or an lfd_robots cell name): lfd_task_planner.cell.CellFiles."""
-    from lfd_task_planner import cell
+    from lfd_task_planner.description import cell
     return cell.locate(ref)
 
 
 def make_planner(files, velocity_scaling=0.5):
-    """(TaskPlanner, start) for a cell: the arm group of its SRDF (base_link -> tool0 by
-    default), its grasp data, and its default start (the SRDF's home)."""
-    from lfd_task_planner import cell
+    """(TaskPlanner, start) for a cell: the arm group of its SRDF (base -> the cell's tip;
+    base_link -> tool0 without one), its grasp data, and its default start (the SRDF's home)."""
+    from lfd_task_planner.description import cell
     from lfd_task_planner.kinematics import ArmKinematics
     from lfd_task_planner.task import PlannerConfig, TaskPlanner
     from lfd_task_planner.task.grasps import GraspData
@@ -50,11 +50,14 @@ class Row:
     reach_margin: float = math.nan            # m
     executed_s: float = math.nan              # s, on the simulated controller (with --execute)
     placements_tried: int = 0
+    reach: float = math.nan                   # m, the arm's reach (shoulder to wrist centre) it was judged by
+    transform: object = field(default=None, repr=False)   # 4x4 the workcell was moved by (the placement)
     trajectory: object = field(default=None, repr=False)
 
 
 def compare_cell(files, task_text, objects, origin, search=True, span=0.3, step=0.15, budget=5.0):
     """The Row of one cell: placement search (or the given placement), then the figures."""
+    from lfd_task_planner import error_codes as ec
     from lfd_task_planner import mtdf
     from lfd_task_planner.task import figures as fig
     from lfd_task_planner.task import workcell_placement as wp
@@ -62,23 +65,27 @@ def compare_cell(files, task_text, objects, origin, search=True, span=0.3, step=
     planner, start = make_planner(files, 0.5)
     task = mtdf.parse(task_text, scene_objects=set(objects))
     row = Row(files.name, False)
+    row.reach = fig.arm_reach(planner.arm)
     t0 = time.perf_counter()
     if search:
         report = wp.search(planner, task, objects, origin, start=start, span=span, step=step, budget=budget)
         row.search_s, row.placements_tried = time.perf_counter() - t0, len(report.tried)
         if report.best is None:
-            row.cause = report.message
+            timed_out = any(c.result is not None and c.result.code == ec.TIMED_OUT for c in report.tried)
+            row.cause = report.message + (budget_hint(budget) if timed_out else "")
             return row
         best = report.best
         row.placement, result, row.planning_s = best.offset, best.result, best.seconds
+        row.transform = best.transform
         objs, org = wp.moved(objects, origin, best.transform)
     else:
         objs, org = objects, origin
         result = planner.plan(task, objs, org, start, budget=budget * 4)
         row.planning_s = row.search_s = time.perf_counter() - t0
         row.placements_tried = 1
+        row.transform = np.eye(4)
         if result.code != 1:
-            row.cause = result.message
+            row.cause = result.message + (budget_hint(budget * 4) if result.code == ec.TIMED_OUT else "")
             return row
     f = fig.figures(planner, result, objs)
     row.ok, row.trajectory = True, (planner, result)
@@ -88,6 +95,12 @@ def compare_cell(files, task_text, objects, origin, search=True, span=0.3, step=
     again = fast.plan(task, objs, org, start, budget=budget * 4)
     row.cycle_100 = again.trajectory.duration if again.code == 1 else math.nan
     return row
+
+
+def budget_hint(budget):
+    """What to do when planning ran out of time: the budget it had, and the option."""
+    return (f" (planning budget {budget:g} s per placement: give more with --budget, e.g. --budget "
+            f"{max(20.0, 4 * budget):g})")
 
 
 def table(rows):
@@ -100,7 +113,8 @@ def table(rows):
     for r in rows:
         ex = f" {r.executed_s:.1f} |" if any(not math.isnan(x.executed_s) for x in rows) else ""
         if not r.ok:
-            lines.append(f"| {r.robot} | fails: {r.cause[:200]} | | {r.search_s:.1f} | | | | | | |"
+            cause = " ".join(str(r.cause).split()).replace("|", "/")
+            lines.append(f"| {r.robot} | fails: {cause} | | {r.search_s:.1f} | | | | | | |"
                          + (" |" if ex else ""))
             continue
         where = f"{r.placement[0]:+.3f}, {r.placement[1]:+.3f}, {r.placement[2]:+.0f}"
@@ -140,7 +154,7 @@ def write_report(rows, folder):
     (folder / "compare.md").write_text(table(rows) + "\n")
     data = []
     for r in rows:
-        d = {f.name: getattr(r, f.name) for f in fields(r) if f.name != "trajectory"}
+        d = {f.name: getattr(r, f.name) for f in fields(r) if f.name not in ("trajectory", "transform")}
         data.append({k: (None if isinstance(v, float) and math.isnan(v) else
                          [float(x) if isinstance(x, (float, np.floating)) else x for x in v]
                          if isinstance(v, tuple) else float(v) if isinstance(v, np.floating) else v)
@@ -155,3 +169,37 @@ def add_package_path(dirs):
     if dirs:
         os.environ["ROS_PACKAGE_PATH"] = ":".join([str(Path(d).resolve()) for d in dirs]
                                                   + [os.environ.get("ROS_PACKAGE_PATH", "")]).rstrip(":")
+
+
+def write_scene(scene_path, transform, out, note=""):
+    """The scene file with the workcell where the comparison put it: every world object and
+    the task origin moved by `transform` (4x4, the placement found); written to `out` and
+    read back through the scene server's reader. Returns the path."""
+    from lfd_scene_sync import scene_file
+    from lfd_task_planner.transforms import matrix_to_pose, pose_to_matrix
+    src = scene_file.resolve_path(str(scene_path))
+    data = yaml.safe_load(Path(src).read_text())
+    frame = data.get("frame")
+
+    def moved(node):
+        node = node or {}
+        if "rpy" in node:
+            q = scene_file._rpy_quaternion(*node["rpy"])
+        else:
+            q = node.get("orientation", [0.0, 0.0, 0.0, 1.0])
+        position, orientation = matrix_to_pose(transform @ pose_to_matrix(node.get("position", [0, 0, 0]), q))
+        return {"position": [round(float(v), 6) for v in position],
+                "orientation": [round(float(v), 9) for v in orientation]}
+
+    if data.get("task_origin") is not None:
+        data["task_origin"] = moved(data["task_origin"])
+    for obj in data.get("objects") or []:
+        if obj.get("frame", frame) == frame:
+            obj["pose"] = moved(obj.get("pose"))
+    header = (f"# {Path(src).name} with the workcell (objects and task origin) where compare_robots placed it"
+              f"{': ' + note if note else ''}.\n")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(header + yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
+    scene_file.load(str(out))                  # the scene server reads it
+    return out

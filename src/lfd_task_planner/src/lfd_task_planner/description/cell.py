@@ -12,7 +12,8 @@ A cell is a folder with `urdf/NAME_cell.xacro` and `config/` (`NAME.srdf`,
 `kinematics.yaml`, `joint_names.yaml`, `controller.yaml`, `grasp_data.yaml`). It is named
 by its folder (any path), by `package://PACKAGE[/SUBFOLDER]` (a package on
 ROS_PACKAGE_PATH, e.g. a generated cell outside robots/, which is its own package), or by
-the bare name of a cell of `lfd_robots` (robots/NAME)."""
+its bare name: a cell of `lfd_robots` (robots/NAME), else the package NAME_cell (or NAME)
+on ROS_PACKAGE_PATH."""
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -149,8 +150,42 @@ def _package_dir(name):
                         f"(export ROS_PACKAGE_PATH=FOLDER:$ROS_PACKAGE_PATH)") from None
 
 
+def _on_package_path(name):
+    """The folder of the cell called `name` on ROS_PACKAGE_PATH: the package NAME_cell (what
+    generate_cell makes outside robots/) or the package NAME; None when neither is found."""
+    try:
+        import rospkg
+        pack = rospkg.RosPack()
+    except Exception:  # noqa: BLE001 - rospkg absent
+        return None
+    for pkg in (f"{name}_cell", name):
+        try:
+            root = Path(pack.get_path(pkg))
+        except rospkg.ResourceNotFound:
+            continue
+        if (root / "urdf").is_dir():
+            return root
+    return None
+
+
+def known_cells():
+    """Names of the cells that a bare name finds: lfd_robots' cells and the NAME_cell
+    packages on ROS_PACKAGE_PATH."""
+    names = set()
+    robots = _robots_dir()
+    if robots.is_dir():
+        names |= {d.name for d in robots.iterdir() if (d / "urdf").is_dir() and (d / "config").is_dir()}
+    try:
+        import rospkg
+        names |= {p[:-len("_cell")] for p in rospkg.RosPack().list() if p.endswith("_cell")}
+    except Exception:  # noqa: BLE001 - rospkg absent
+        pass
+    return sorted(names)
+
+
 def locate(ref):
-    """CellFiles of a cell named by folder, package:// URI or lfd_robots cell name."""
+    """CellFiles of a cell named by folder, package:// URI or name: a cell of lfd_robots
+    (robots/NAME), else the package NAME_cell or NAME on ROS_PACKAGE_PATH."""
     text = os.fspath(ref)
     if text.startswith("package://"):
         pkg, _, sub = text[len("package://"):].partition("/")
@@ -159,6 +194,15 @@ def locate(ref):
         root = Path(text)
     else:
         root = _robots_dir() / text
+        if not root.is_dir():
+            found = _on_package_path(text)
+            if found is None:
+                known = ", ".join(known_cells()) or "none"
+                raise CellError(f"cell '{text}' is neither a folder nor a cell of lfd_robots nor a package "
+                                f"{text}_cell on ROS_PACKAGE_PATH (cells found: {known}); give the cell's folder, "
+                                f"or add the folder holding it to ROS_PACKAGE_PATH "
+                                f"(export ROS_PACKAGE_PATH=FOLDER:$ROS_PACKAGE_PATH)")
+            root = found
     root = root.resolve() if root.exists() else root
     if not root.is_dir():
         raise CellError(f"cell '{text}': no folder {root}; make the cell with "

@@ -63,13 +63,19 @@ VENDORS = (
     (("fanuc",), "Fanuc", "ros_industrial",
      "a Fanuc controller running fanuc_driver's Karel programs (ros_state, ros_relay): the "
      "generic simple_message streaming protocol"),
-    (("kuka",), "KUKA", "ros_industrial",
-     "KUKA arms are driven through RSI or EKI, not simple_message: ros_industrial is the generic "
-     "default here; set controller_protocol for the server your controller runs"),
+    (("lbr", "iiwa"), "KUKA Sunrise", "ros_industrial",
+     "an LBR iiwa on a KUKA Sunrise cabinet, which speaks FRI (or iiwa_stack's Java application), neither "
+     "RSI nor simple_message: no back-end here drives it, ros_industrial is only a placeholder; plan here and "
+     "drive it with its own driver"),
+    (("kuka",), "KUKA", "kuka_rsi",
+     "a KUKA KRC4 running the RSI program of kuka_rsi_hw_interface (kuka_experimental): XML over UDP, "
+     "the controller sending every 4 ms to rsi/listen_address:rsi/listen_port, where the control server "
+     "listens"),
     (("ur", "universal_robot"), "Universal Robots", "ros_industrial",
      "Universal Robots arms use their own drivers: ros_industrial is the generic default here"),
 )
-KNOWN_PROTOCOLS = ("ros_industrial", "ros_industrial_download", "abb_rapid", "motoros")
+KNOWN_PROTOCOLS = ("ros_industrial", "ros_industrial_download", "abb_rapid", "motoros", "kuka_rsi")
+RSI_LISTEN_PORT = 49152     # kuka_rsi_hw_interface's default listen port (its rsi/listen_port)
 
 # Joint conventions where the support package has no launch file (the copies in ../shared
 # have none). Fanuc: fanuc_driver sends J3_controller = J3_urdf - J23_factor * J2_urdf
@@ -105,6 +111,7 @@ STALE_LAUNCH_DEFAULTS = {
 IDENTITY_VENDORS = {
     "Yaskawa Motoman": "MotoROS / motoman_driver apply no joint coupling on the ROS side",
     "KUKA": "kuka_rsi_hw_interface sends the URDF's axis values (in degrees) without coupling",
+    "KUKA Sunrise": "the LBR iiwa's drivers take the URDF's joint values",
     "Universal Robots": "the UR drivers take the URDF's joint values",
 }
 XACRO_NAMESPACES = ("http://ros.org/wiki/xacro", "http://wiki.ros.org/xacro", "http://www.ros.org/wiki/xacro")
@@ -268,21 +275,110 @@ def inspect_arm(source, out_urdf_dir, macro=None, xacro_args=None):
     return arm
 
 
+MIN_ARM_JOINTS = 6      # the planner sets the gripper's position and orientation: 6 joints in series
+
+
+def longest_chain(model, base):
+    """The movable joints of the longest serial path from `base` down the tree (the arm)."""
+    best = []
+    stack = [(base, [])]
+    while stack:
+        link, path = stack.pop()
+        children = model.child_joints(link)
+        if not children and len(path) > len(best):
+            best = path
+        for j in children:
+            stack.append((j.child, path + [j] if j.movable else path))
+    return best
+
+
+def arm_end(model, base):
+    """The link at the end of the arm's longest chain: tool0 or flange below its last
+    moving link when there is one (the ROS-Industrial tool frames), else that link."""
+    for name in ("tool0", "flange"):
+        if name in model.links:
+            try:
+                if len([j for j in model.path_joints(base, name) if j.movable]) >= MIN_ARM_JOINTS:
+                    return name
+            except RobotModelError:
+                pass
+    chain = longest_chain(model, base)
+    if not chain:
+        return None
+    return chain[-1].child
+
+
+def tool_rpy(model, base, tip):
+    """(r, p, y) that turns the gripper's z (its approach) onto the tool axis pointing out of
+    the arm at `tip`: the last moving joint's axis, signed away from the wrist."""
+    import numpy as np
+    joints = [j for j in model.path_joints(base, tip) if j.movable]
+    t = model.link_transforms({})
+    last = joints[-1]
+    axis = t[last.child][:3, :3] @ np.asarray(last.axis, float)
+    tip_at = t[tip][:3, 3]
+    for j in reversed(joints):
+        lever = float(axis @ (tip_at - t[j.child][:3, 3]))
+        if abs(lever) > 1e-3:
+            axis = axis if lever > 0 else -axis
+            break
+        lever = float(axis @ (tip_at - t[j.parent][:3, 3]))
+        if abs(lever) > 1e-3:
+            axis = axis if lever > 0 else -axis
+            break
+    d = t[tip][:3, :3].T @ axis
+    d = d / np.linalg.norm(d)
+    roll = math.asin(max(-1.0, min(1.0, -float(d[1]))))
+    pitch = math.atan2(float(d[0]), float(d[2]))
+    return tuple(0.0 if abs(v) < 1e-9 else v for v in (roll, pitch, 0.0))
+
+
+def rpy_text(rpy):
+    return " ".join("0" if v == 0 else f"{v:.6f}" for v in rpy)
+
+
+def _not_an_arm(model, base, chain):
+    names = ", ".join(f"{j.name} ({j.type})" for j in chain) or "none"
+    moving = [j for j in model.joints.values() if j.movable]
+    _fail(f"'{model.name}' is not an arm that generate_cell can use: the longest chain of moving joints from "
+          f"'{base}' has {len(chain)} ({names}) of its {len(moving)} moving joints, and the planner needs "
+          f"{MIN_ARM_JOINTS} in series to set the gripper's position and orientation; give an arm's description"
+          + (" (or --base at the arm's base link)" if len(moving) >= MIN_ARM_JOINTS else ""))
+
+
 def check_mount(model, base, tip, gripper_rpy_given):
-    """One-line errors for a missing base or tip, and a tip whose z is not the tool axis."""
-    for role, link in (("base", base), ("tip", tip)):
-        if link not in model.links:
-            if role == "tip" and link == "tool0":
-                _fail(f"the arm '{model.name}' has no link 'tool0' (the ROS-Industrial tool frame, z out of the tool "
-                      f"plate, where the gripper goes): name its tool-plate link with --tip LINK")
-            _fail(f"the {role} link '{link}' is not in '{model.name}' (links: {', '.join(model.link_order)}); "
-                  f"name it with --{role}")
+    """One-line errors for a missing base or tip, a description that is no arm, a tip with
+    the arm still moving below it, and a tip whose z is not the tool axis; each names the
+    fix that works (the tip at the end of the arm, the --gripper-rpy it needs)."""
+    if base not in model.links:
+        _fail(f"the base link '{base}' is not in '{model.name}' (links: {', '.join(model.link_order)}); "
+              f"name it with --base")
+    chain = longest_chain(model, base)
+    if len(chain) < MIN_ARM_JOINTS:
+        _not_an_arm(model, base, chain)
+    end = arm_end(model, base)
+    if tip not in model.links:
+        rpy = tool_rpy(model, base, end)
+        turn = "" if rpy == (0.0, 0.0, 0.0) else f" --gripper-rpy {rpy_text(rpy)}"
+        what = ("the ROS-Industrial tool frame, z out of the tool plate, where the gripper goes"
+                if tip == "tool0" else f"links: {', '.join(model.link_order)}")
+        _fail(f"the arm '{model.name}' has no link '{tip}' ({what}): its chain ends at '{end}': give "
+              f"--tip {end}{turn}")
     try:
         joints = [j for j in model.path_joints(base, tip) if j.movable]
     except RobotModelError as exc:
-        _fail(f"{exc}; give a --tip below --base")
+        _fail(f"{exc}; give a --tip below --base (the end of the arm is '{end}')")
+    try:
+        beyond = [j.name for j in model.path_joints(tip, end) if j.movable] if end != tip else []
+    except RobotModelError:
+        beyond = []                           # the end is not below the tip
+    if beyond:
+        _fail(f"'{tip}' is not the end of the arm: {', '.join(beyond)} still move below it, and the gripper goes "
+              f"on the last link; give --tip {end}"
+              + ("" if tool_rpy(model, base, end) == (0.0, 0.0, 0.0)
+                 else f" --gripper-rpy {rpy_text(tool_rpy(model, base, end))}"))
     if not joints:
-        _fail(f"no movable joint between '{base}' and '{tip}': give the arm's base and tool links")
+        _fail(f"no movable joint between '{base}' and '{tip}': give --tip {end}")
     if gripper_rpy_given:
         return
     t = model.link_transforms({})
@@ -297,8 +393,10 @@ def check_mount(model, base, tip, gripper_rpy_given):
     for k, name in ((0, "x"), (1, "y")):
         if abs(float(rot[:, k] @ axis)) > 0.999:
             hint = f" (its {name} is along it, like an x-out ROS-I flange)"
+    other = " (or mount on tool0)" if "tool0" in model.links and tip != "tool0" else ""
     _fail(f"the z axis of '{tip}' is not along {last.name}'s axis{hint}, so the gripper would not point out of the "
-          f"tool plate: mount on tool0, or give --gripper-rpy R P Y turning the gripper's z onto the tool axis")
+          f"tool plate: give --gripper-rpy {rpy_text(tool_rpy(model, base, tip))}, which turns the gripper's z onto "
+          f"the tool axis{other}")
 
 
 # ------------------------------------------------------------------------------ files
@@ -506,8 +604,76 @@ def controller_text(name, arm, protocol, given, convention=None, origin=""):
             f"# Load into the cell's namespace (rosparam load ... /{name}); the control server reads these when\n"
             f"# started with _backend:=simple_message, sim_controller_node when started without ~protocol.\n"
             f"controller_protocol: {protocol}\n"
-            f"controller_byte_order: little\n"
+            + (f"controller_vendor: {vendor}\n" if vendor != "unknown vendor" else "")
+            + ("# kuka_rsi_hw_interface's parameters: where this side listens for the KRC4's datagrams (the\n"
+               "# IP and port set in the controller's RSI configuration, ros_rsi_ethernet.xml).\n"
+               f"rsi:\n  listen_address: 127.0.0.1\n  listen_port: {RSI_LISTEN_PORT}\n"
+               if protocol == "kuka_rsi" else "controller_byte_order: little\n")
             + (joint_convention_text(convention, origin) if convention is not None else ""))
+
+
+# the program format each vendor's controller runs (lfd_task_planner.export)
+VENDOR_FORMAT = {"ABB": "rapid", "Yaskawa Motoman": "inform", "KUKA": "krl", "Fanuc": "tp"}
+
+
+def export_text(name, vendor, flange_link):
+    """config/export.yaml of a new cell: the settings export_program needs for the format of
+    the vendor's controller (every format when the vendor is unknown), the outputs and the
+    tool load marked as examples (examples: [...]: export_program warns while they are)."""
+    fmt = VENDOR_FORMAT.get(vendor)
+    formats = [fmt] if fmt else ([] if vendor else ["rapid", "krl", "tp"])
+    short = re.sub(r"[^A-Z0-9]", "", name.upper())
+    prog = f"LFD_{name.upper()}"[:24]
+    sections = {
+        "rapid": ["rapid:",
+                  f"  module: {prog}",
+                  "  signals: {1: doGripperClose, 2: doGripperOpen}   # EXAMPLE names: the IRC5's I/O configuration",
+                  "  tool_name: tGripper",
+                  "  zone: z10                   # blended vias (fine at stops)",
+                  "  first_speed: v100"],
+        "inform": ["inform:",
+                   f"  job: {('LFD' + short)[:8]}",
+                   "  tool: 0                     # ///TOOL",
+                   "  pl: 3                       # positioning level of blended vias (PL=0 at stops)",
+                   "  outputs: {1: 1, 2: 2}       # EXAMPLE: gripper output -> OT# number",
+                   "  # Pulses per degree of the axes S, L, U, R, B, T: EXAMPLE VALUES ONLY, not this robot's.",
+                   "  # Copy the controller's ratios (its parameters, or what MotoROS reports) and set",
+                   "  # pulses_example to false before a job runs on a robot.",
+                   "  pulses_per_degree: [1000.0, 1000.0, 1000.0, 500.0, 500.0, 400.0]",
+                   "  pulses_example: true"],
+        "krl": ["krl:",
+                f"  name: {prog}",
+                "  outputs: {1: 1, 2: 2}       # EXAMPLE: $OUT numbers of the gripper valve",
+                "  cptp: 10                    # $APO.CPTP of blended vias",
+                "  acc_percent: 50             # $ACC_AXIS of every axis"],
+        "tp": ["tp:",
+               f"  name: {('LFD' + short)[:8]}",
+               "  outputs: {1: 1, 2: 2}       # EXAMPLE: DO numbers of the gripper valve",
+               "  cnt: 20                     # CNT of blended vias (FINE at stops)",
+               "  uframe: 0",
+               "  utool: 1"],
+    }
+    examples = ["gripper", "tool"] + [f for f in formats if f != "inform"]
+    lines = [f"# Export settings of the '{name}' cell ({vendor or 'unknown vendor'}), {MARKER} from the",
+             f"# vendor's defaults; read by rosrun lfd_task_planner export_program --cell {name} ... (docs/export.md).",
+             "# The output numbers and the tool load are EXAMPLES: set the cell's wiring and the gripper's",
+             "# load, then remove the sections from 'examples' (export_program warns while they are listed).",
+             f"examples: [{', '.join(examples)}]",
+             f"name: {prog}",
+             f"flange_link: {flange_link}            # the controller's tool frame with no tool (zero TCP)",
+             "gripper:                      # EXAMPLE: a double-acting valve, output -> state (true = on)",
+             "  close: {1: true, 2: false}",
+             "  open: {1: false, 2: true}",
+             "  settle_s: 0.5",
+             "tool:                         # EXAMPLE load of the gripper in the flange frame",
+             "  mass_kg: 0.5",
+             "  cog_m: [0.0, 0.0, 0.04]"]
+    if not formats:
+        lines.append(f"# {vendor} controllers run none of the formats export_program writes (rapid, inform, "
+                     f"krl, tp).")
+    for f in formats:
+        lines += sections[f]
+    return "\n".join(lines) + "\n"
 
 
 def grasp_data_text(name, gripper, base, tip, grasp_data=None):
@@ -595,15 +761,12 @@ def write_cell(source, name, out, base="base_link", tip="tool0", gripper="lfd_tw
     report = CellReport(name, out)
     arm = inspect_arm(source, urdf_dir, macro, xacro_args)
     report.seconds["arm"] = time.perf_counter() - t0
+    check_mount(arm.model, base, tip, gripper_rpy is not None or gripper == NO_GRIPPER)
     if gripper != NO_GRIPPER:
-        tool, _ = cell_setup.gripper_parts(arm.model, base, tip) if tip in arm.model.links and base in arm.model.links \
-            else ([], [])
+        tool, _ = cell_setup.gripper_parts(arm.model, base, tip)
         if tool:
             _fail(f"'{arm.model.name}' already carries a tool with joints ({', '.join(tool)}): give --gripper none to "
                   f"keep it (and --grasp-data for it), or the bare arm's xacro")
-        check_mount(arm.model, base, tip, gripper_rpy is not None)
-    else:
-        check_mount(arm.model, base, tip, True)
     urdf_dir.mkdir(parents=True, exist_ok=True)
     xacro_path.write_text(cell_xacro_text(name, arm, gripper, tip, gripper_rpy or (0.0, 0.0, 0.0), xacro_args))
     report.files.append(xacro_path)
@@ -637,6 +800,8 @@ def write_cell(source, name, out, base="base_link", tip="tool0", gripper="lfd_tw
         report.notes.append(f"joint convention is {how}")
     files = {config_dir / "joint_names.yaml": joint_names_text(name, arm, names, origin),
              config_dir / "controller.yaml": controller_text(name, arm, protocol, controller is not None, conv, how)}
+    vendor = arm.vendor[1] if arm.vendor else None
+    files[config_dir / "export.yaml"] = export_text(name, vendor, "tool0" if "tool0" in model.links else tip)
     grasp = grasp_data_text(name, gripper, base, tip, grasp_data)
     if grasp is not None:
         files[config_dir / "grasp_data.yaml"] = grasp

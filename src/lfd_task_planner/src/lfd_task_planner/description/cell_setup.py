@@ -2,6 +2,7 @@
 (manipulator chain, gripper), the hand end effector, the disabled collision pairs
 (Adjacent, Default, Always, Never) from seeded random sampling, the IK solver choice, and
 the cell's default start (group state `home`)."""
+import math
 import time
 
 import numpy as np
@@ -295,6 +296,7 @@ def choose_home(start_state, arm_joints, requested=None, seed=0, candidates=HOME
     lo, hi = model.limits()
     lo = np.where(np.isfinite(lo), lo, -np.pi)
     hi = np.where(np.isfinite(hi), hi, np.pi)
+    best_height = -np.inf            # the highest lowest-link height among collision-free samples
     for radius in (0.25, 0.5, 1.0, 2.0, np.pi):
         qs = np.repeat(zero[None], candidates, axis=0)
         qs[:, cols] = np.clip(zero[cols] + rng.uniform(-radius, radius, (candidates, len(cols))),
@@ -304,8 +306,23 @@ def choose_home(start_state, arm_joints, requested=None, seed=0, candidates=HOME
             free = qs[ok]
             best = free[np.argmin(np.linalg.norm(free[:, cols] - zero[cols], axis=1))]
             return dict(zip(arm_joints, best[cols].tolist())), "nearest valid to zero"
-    raise CellSetupError("no start configuration free of collisions and clear of the mounting plane was found "
-                         "near zero; give one with --home")
+        if start_state.floor_links:
+            free = ~start_state.checker.in_collision_batch(qs)
+            if free.any():
+                low = start_state.cover.lowest_points(qs[free])[:, start_state.floor_links].min(axis=1)
+                best_height = max(best_height, float(low.max()))
+    if np.isfinite(best_height) and best_height >= 0:
+        # the same seeded samples with this clearance hold a valid start
+        lower = math.floor(best_height * 1000) / 1000
+        raise CellSetupError(f"no start configuration near zero keeps every moving link {start_state.clearance:.3f} m "
+                             f"above the mounting plane (the best free one found keeps {best_height:.3f} m): give "
+                             f"--clearance {lower:.3f}, or a free configuration with --home")
+    if np.isfinite(best_height):
+        raise CellSetupError(f"every collision-free configuration found near zero puts a moving link "
+                             f"{-best_height:.3f} m or more below the mounting plane (z = 0 of {model.root}): give "
+                             f"a configuration clear of it with --home \"Q1 ... QN\"")
+    raise CellSetupError("no start configuration free of collisions was found near zero (the arm's links collide "
+                         "with each other wherever sampled): give a free configuration with --home \"Q1 ... QN\"")
 
 
 # ------------------------------------------------------------------------- kinematics

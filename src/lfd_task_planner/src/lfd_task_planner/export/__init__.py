@@ -21,8 +21,8 @@ from pathlib import Path
 from . import config as _config
 from . import fanuc_tp, inform, krl, rapid, waypoints
 from .config import FORMATS, ExportConfig, ExportConfigError
-from .plan_input import (ExportCell, ExportError, PlannedTask, cell_convention, cell_dir, cell_from_planner, load_cell,
-                         load_plan)
+from .plan_input import (VENDOR_FORMATS, ExportCell, ExportError, PlannedTask, cell_convention, cell_dir,
+                         cell_from_planner, cell_vendor, load_cell, load_plan)
 from .waypoints import GripperAction, Move, Reduction, reduce
 
 WRITERS = {"rapid": rapid, "inform": inform, "krl": krl, "tp": fanuc_tp}
@@ -31,7 +31,7 @@ ALIASES = {"abb": "rapid", "mod": "rapid", "yaskawa": "inform", "jbi": "inform",
            "kuka": "krl", "src": "krl", "fanuc": "tp", "ls": "tp"}
 
 __all__ = ["export_program", "export_programs", "write_program", "reduce", "load_plan", "load_cell",
-           "cell_from_planner", "cell_convention",
+           "cell_from_planner", "cell_convention", "cell_vendor", "vendor_formats", "VENDOR_FORMATS",
            "ExportError", "ExportConfigError", "ExportConfig", "ExportCell", "PlannedTask", "Reduction",
            "Move", "GripperAction", "FORMATS", "rapid", "inform", "krl", "fanuc_tp", "waypoints"]
 
@@ -62,10 +62,26 @@ class ExportResult:
 def _warnings(cell, fmt):
     """What the user must know before running the program (not reasons to refuse)."""
     out = []
+    if cell.config.examples:
+        out.append(f"{cell.config.source}: the values of {', '.join(cell.config.examples)} are examples "
+                   f"(examples: [...]): set the cell's real outputs and tool load, then remove them from "
+                   f"'examples', before the program runs on a robot")
     if fmt == "inform" and cell.config.inform.get("pulses_example"):
         out.append(f"{cell.config.source}: the INFORM pulse ratios are marked as examples "
                    f"(inform.pulses_example: true): copy the controller's values before using the job")
     return out
+
+
+def vendor_formats(cell):
+    """(formats the cell's controller runs, vendor, protocol): the vendor's one format
+    (ABB rapid, Yaskawa inform, KUKA krl, Fanuc tp), or every format when the cell's
+    controller.yaml names no vendor (a generic ros_industrial cell)."""
+    vendor, protocol = cell_vendor(cell)
+    if vendor in VENDOR_FORMATS:
+        return [VENDOR_FORMATS[vendor]], vendor, protocol
+    if vendor:                              # a vendor whose controllers run none of these (UR, ...)
+        return [], vendor, protocol
+    return list(FORMATS), vendor, protocol
 
 
 def format_name(fmt):

@@ -24,7 +24,7 @@ class GripperSettings:
 @dataclass
 class ExportConfig:
     name: str = "LFD_TASK"
-    flange_link: str = "tool0"
+    flange_link: str = ""             # the controller's zero-tool frame; "" = tool0, else the arm's tip
     gripper: GripperSettings = None
     tool_mass_kg: float = 1.0
     tool_cog_m: tuple = (0.0, 0.0, 0.05)
@@ -41,6 +41,7 @@ class ExportConfig:
     krl: dict = field(default_factory=dict)
     tp: dict = field(default_factory=dict)
     source: str = "<defaults>"
+    examples: tuple = ()              # sections whose values are examples (generate_cell's vendor defaults)
 
     def outputs(self, fmt):
         """Gripper output number -> the number (INFORM, KRL, TP) or signal name (RAPID) of
@@ -57,7 +58,7 @@ class ExportConfig:
         return out
 
 
-_TOP = {"name", "flange_link", "gripper", "tool", "motion", "check", "reduction"} | set(FORMATS)
+_TOP = {"name", "flange_link", "examples", "gripper", "tool", "motion", "check", "reduction"} | set(FORMATS)
 _SECTIONS = {
     "gripper": {"close", "open", "settle_s"},
     "tool": {"mass_kg", "cog_m"},
@@ -138,6 +139,11 @@ def parse(data, source="export.yaml"):
         cfg.name = name
     if "flange_link" in data:
         cfg.flange_link = str(data["flange_link"])
+    examples = data.get("examples") or []
+    if not isinstance(examples, list) or any(e not in _TOP - {"examples", "name"} for e in examples):
+        _fail(source, "examples", f"must list the sections whose values are examples (of "
+              f"{', '.join(sorted(_TOP - {'examples', 'name'}))}), got {examples!r}")
+    cfg.examples = tuple(examples)
     g = data["gripper"]
     close = _outputs_state(source, "gripper.close", g.get("close", {1: True}))
     opened = _outputs_state(source, "gripper.open", g.get("open", {1: False}))

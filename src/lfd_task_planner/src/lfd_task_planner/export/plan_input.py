@@ -152,6 +152,7 @@ class ExportCell:
     support_distance: float = 0.002
     extra: dict = field(default_factory=dict)
     convention: joint_convention.JointConvention = None   # controller axes from URDF joints (controller.yaml)
+    tip: str = ""                     # the arm's tip link (the SRDF's manipulator chain)
 
     def __post_init__(self):
         if self.convention is None:
@@ -167,9 +168,17 @@ class ExportCell:
         return self.convention.to_controller(q)
 
     @property
+    def flange_link(self):
+        """The controller's zero-tool frame: export.yaml's flange_link, else tool0 (the
+        ROS-Industrial tool frame) when the cell has it, else the arm's tip."""
+        if self.config.flange_link:
+            return self.config.flange_link
+        return "tool0" if "tool0" in self.model.links or not self.tip else self.tip
+
+    @property
     def flange_to_tcp(self):
         """The TCP in the controller's zero-tool frame (config flange_link, normally tool0)."""
-        flange = self.config.flange_link
+        flange = self.flange_link
         if flange not in self.model.links:
             raise ExportError(f"{self.config.source}: flange_link '{flange}' is not a link of the cell")
         t = self.model.link_transforms({})
@@ -224,49 +233,71 @@ def cell_from_planner(planner, name, config=None, disabled_pairs=None, conventio
                           f"are given as a share of it)")
     return ExportCell(name, model, {frozenset((p.link1, p.link2)) if hasattr(p, "link1") else frozenset(p) for p in disabled_pairs}, list(planner.arm_joints),
                       list(planner.finger_joints), planner.tcp, planner.attach_link, list(planner.gripper_links),
-                      limits, config, planner.cfg.support_distance, convention=_convention(convention, name))
+                      limits, config, planner.cfg.support_distance, convention=_convention(convention, name),
+                      tip=getattr(planner.arm, "tip", ""))
 
 
 def cell_dir(cell):
-    """robots/<cell> of the lfd_robots package (through ROS_PACKAGE_PATH), or a directory."""
-    p = Path(cell)
-    if p.is_dir():
-        return p
-    import rospkg
+    """The folder of a cell: a directory, a package:// URI, or a name (a cell of lfd_robots,
+    else the package NAME_cell on ROS_PACKAGE_PATH; description.cell.locate)."""
+    return _locate(cell).root
+
+
+def _locate(cell):
+    from ..description.cell import CellError, locate
     try:
-        root = Path(rospkg.RosPack().get_path("lfd_robots"))
-    except rospkg.ResourceNotFound:
-        raise ExportError(f"cell '{cell}': package lfd_robots is not on ROS_PACKAGE_PATH "
-                          f"(source scripts/env.sh) and '{cell}' is no directory") from None
-    if not (root / cell).is_dir():
-        known = sorted(d.name for d in root.iterdir() if (d / "config").is_dir())
-        raise ExportError(f"cell '{cell}' is not in lfd_robots (cells: {', '.join(known)})")
-    return root / cell
+        return locate(cell)
+    except CellError as exc:
+        raise ExportError(str(exc)) from None
+
+
+def cell_vendor(cell):
+    """(vendor, protocol) of a cell's controller as its controller.yaml names it
+    (controller_vendor, else the vendor of controller_protocol); vendor None when unknown."""
+    try:
+        path = cell_dir(cell) / "config" / "controller.yaml"
+        data = yaml.safe_load(path.read_text()) if path.is_file() else {}
+    except (ExportError, OSError, yaml.YAMLError):
+        return None, None
+    data = data if isinstance(data, dict) else {}
+    protocol = data.get("controller_protocol")
+    vendor = data.get("controller_vendor") or PROTOCOL_VENDORS.get(protocol)
+    return vendor, protocol
+
+
+# which controller vendor a protocol belongs to, and which program format each vendor runs
+PROTOCOL_VENDORS = {"abb_rapid": "ABB", "motoros": "Yaskawa Motoman", "kuka_rsi": "KUKA"}
+VENDOR_FORMATS = {"ABB": "rapid", "Yaskawa Motoman": "inform", "KUKA": "krl", "Fanuc": "tp"}
 
 
 def load_cell(cell, config=None, planner_config=None):
-    """(ExportCell, TaskPlanner) of robots/<cell> (a name or a directory holding
+    """(ExportCell, TaskPlanner) of a cell (a name, a package:// URI or a directory holding
     urdf/<name>_cell.xacro and config/<name>.srdf, grasp_data.yaml, export.yaml, and
-    controller.yaml with the joint convention)."""
-    from ..description import srdf
+    controller.yaml with the joint convention). The arm is the SRDF's manipulator group
+    (base -> the cell's tip, whatever link generate_cell mounted the gripper on)."""
+    from ..description.cell import load_robot
+    from ..description.model import RobotModelError
     from ..kinematics import ArmKinematics
-    from ..description.model import RobotModel
     from ..task import TaskPlanner
     from ..task.grasps import GraspData
-    root = cell_dir(cell)
-    name = root.name
-    xacro = root / "urdf" / f"{name}_cell.xacro"
-    srdf_path = root / "config" / f"{name}.srdf"
-    grasp = root / "config" / "grasp_data.yaml"
-    for p in (xacro, srdf_path, grasp):
+    files = _locate(cell)
+    root, name = files.root, files.name
+    for p in (files.xacro, files.srdf, files.grasp_data):
         if not p.is_file():
             raise ExportError(f"cell '{name}': {p} is missing")
     if config is None:
         path = root / "config" / "export.yaml"
         config = export_config.load(path) if path.is_file() else export_config.parse({}, f"{name} (defaults)")
-    model = RobotModel.from_file(xacro)
-    semantic = srdf.parse(srdf_path.read_text())
-    planner = TaskPlanner(model, ArmKinematics(model), GraspData.from_yaml(grasp.read_text()),
-                          semantic.disabled_collisions, planner_config)
-    pairs = {frozenset((d.link1, d.link2)) for d in semantic.disabled_collisions}
-    return cell_from_planner(planner, name, config, pairs, cell_convention(root)), planner
+    try:
+        robot = load_robot(files.robot_description(), files.srdf.read_text())
+    except RobotModelError as exc:
+        raise ExportError(f"cell '{name}': {exc}") from None
+    if "manipulator" not in robot.groups:
+        raise ExportError(f"cell '{name}': {files.srdf} has no group 'manipulator' with a chain; make the SRDF "
+                          f"again: rosrun lfd_task_planner generate_cell {files.xacro} --config-only --name {name} "
+                          f"--out {root} --tip TIP")
+    base, tip = robot.groups["manipulator"]
+    model = robot.model
+    planner = TaskPlanner(model, ArmKinematics(model, base, tip), GraspData.from_yaml(files.grasp_data.read_text()),
+                          robot.disabled_pairs, planner_config)
+    return cell_from_planner(planner, name, config, robot.disabled_pairs, cell_convention(root)), planner
