@@ -21,10 +21,11 @@ class ProgramFigures:
 
 def _arm_points(arm, qs):
     """(shoulder, wrist centre) points of configurations qs (N, dof): the frames of the
-    links that joints 2 and 5 move (on those joints' axes in ROS-Industrial's layout)."""
+    links that the second joint and the last but one move (joints 2 and 5 of a 6-axis arm,
+    2 and 6 of a 7-axis one such as the iiwa: on those joints' axes in ROS-Industrial's layout)."""
     chain = arm.chain
     tf = arm.model.link_transforms_batch(chain.joint_names, qs)
-    return tf[chain.joints[1].child][:, :3, 3], tf[chain.joints[min(4, chain.dof - 1)].child][:, :3, 3]
+    return tf[chain.joints[1].child][:, :3, 3], tf[chain.joints[max(1, chain.dof - 2)].child][:, :3, 3]
 
 
 def arm_reach(arm, samples=3000, seed=0):
