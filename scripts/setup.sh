@@ -62,6 +62,11 @@ if [ -n "${missing// /}" ]; then
 fi
 
 # 2. virtual environment over Debian's Python (rospy, PyKDL, numpy, scipy live there)
+if [ -x "$VENV/bin/python" ] && ! grep -qx "include-system-site-packages = true" "$VENV/pyvenv.cfg" 2>/dev/null; then
+  say "the venv $VENV does not see Debian's packages (rospy, PyKDL): making it again"
+  rm -rf "$VENV"
+  rm -f "$STAMPS/requirements"
+fi
 if [ ! -x "$VENV/bin/python" ]; then
   say "creating venv $VENV"
   /usr/bin/python3 -m venv --system-site-packages "$VENV"
