@@ -89,7 +89,7 @@ def test_a_stop_leaves_the_held_object_attached_and_nothing_further_is_due():
     started(f2, p2)
     fb(f2, p2, 0.5 + 0.45, 21.0)
     up = f2.feedback(21.1, 0.0, JOINTS, halt)
-    assert up.ended == "stopped" and up.changes == [] and "stopped short" in up.message
+    assert up.ended == "stopped" and up.changes == [] and "execution stopped at 0.95 s of 1.40 s (no trajectory runs and the robot stands" in up.message
     assert fb(f2, p2, 0.5 + 0.9, 21.2).changes == []                 # no execution followed any more
 
 

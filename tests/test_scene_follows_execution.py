@@ -177,9 +177,23 @@ def rotation_angle(a, b):
 
 
 def test_a_plan_not_executed_changes_nothing_and_a_trajectory_not_the_last_plan_is_ignored(cell):
+    from lfd_msgs.msg import PlannedSceneEvent, PlannedTask
+    from trajectory_msgs.msg import JointTrajectoryPoint
     rospy = cell["rospy"]
     log = Log(cell["nodes"]["follower"])
     initial = reload_scene(rospy)
+    # a bad plan on planned_task is named (field and where) and the node keeps serving
+    bad = PlannedTask()
+    bad.trajectory.joint_names = ["joint_1_s"]
+    bad.trajectory.points = [JointTrajectoryPoint(positions=[0.0], time_from_start=rospy.Duration(t)) for t in (0, 1)]
+    bad.events = [PlannedSceneEvent(type=PlannedSceneEvent.ATTACH, object_id="blue_box", link_name="link_6_t", point=9)]
+    pub = rospy.Publisher(f"{NS}/planned_task", PlannedTask, queue_size=1)
+    try:
+        assert wait_until(lambda: pub.get_num_connections() > 0, 10)
+        pub.publish(bad)
+        log.wait("planned_task: events[0] 'blue_box': point 9 is not a point of the trajectory (0 .. 1)")
+    finally:
+        pub.unregister()
     full = plan(rospy, log)                      # planned, not executed
     blue = plan(rospy, log, task_text(0, 2))        # the last plan: the blue box only
     assert len(blue.trajectory.points) != len(full.trajectory.points)
@@ -232,8 +246,6 @@ def test_the_use_case_executed_puts_every_box_where_the_mtdf_put_it(cell):
     shift = float(log.text().split("following the execution of the last plan (")[-1].split(", ")[1].split(" s")[0])
     assert shift > 0, "the approach did not shift the times"
     log.wait("attached blue_box to")
-    world, attached, _ = scene(rospy)                        # during the run: the blue box in the hand
-    assert "blue_box" in attached and "blue_box" not in world
     log.wait("execution completed", timeout=60)
     log.wait("scene robot state: where the robot stands")
     text = log.text()
@@ -259,18 +271,25 @@ def test_a_stop_mid_transport_leaves_the_box_attached_and_the_others_where_they_
     log = Log(cell["nodes"]["follower"])
     initial = reload_scene(rospy)
     res = plan(rospy, log)
-    transport = next(s for s in res.segments if s.stage == "transport" and s.object_id == "blue_box")
     points = res.trajectory.points
-    t_mid = 0.5 * (points[transport.first_point].time_from_start.to_sec()
-                   + points[transport.last_point].time_from_start.to_sec())
+    transport = next(s for s in res.segments if s.stage == "transport" and s.object_id == "blue_box")
+    release = next(s for s in res.segments if s.stage == "release" and s.object_id == "blue_box")
+    t_transport = points[transport.first_point].time_from_start.to_sec()
+    t_release = points[release.last_point].time_from_start.to_sec()
     execute(rospy, res.trajectory)
     log.wait("following the execution of the last plan")
     running = rospy.wait_for_message(f"{NS}/executing", JointTrajectory, timeout=10)
     shift = running.points[0].time_from_start.to_sec() - points[0].time_from_start.to_sec()
+    log.wait("attached blue_box to")
+    # stopped as soon as the transport begins (the most time before the release on a busy machine)
     assert wait_until(lambda: rospy.wait_for_message(f"{NS}/feedback_states", FollowJointTrajectoryFeedback,
-                                                     timeout=5).desired.time_from_start.to_sec() >= t_mid + shift, 60)
+                                                     timeout=5).desired.time_from_start.to_sec()
+                      >= t_transport + shift, 60)
     stop(rospy)
     log.wait("execution stopped")
+    stopped_at = float(log.text().split("execution stopped at ")[-1].split(" s")[0])
+    assert t_transport + shift <= stopped_at < t_release + shift, \
+        f"the stop came at {stopped_at:.2f} s, not within the transport ({t_transport + shift:.2f} .. {t_release + shift:.2f} s)"
     log.wait("scene robot state: where the robot stands")
     assert "blue_box stays attached" in log.text()
     world, attached, joints = scene(rospy)

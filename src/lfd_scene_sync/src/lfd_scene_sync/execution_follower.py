@@ -309,8 +309,8 @@ class ExecutionFollower:
         else:
             up.ended = "stopped"
             held = self._held(ex)
-            up.message = (f"execution ended at {ex.progress:.2f} s of {ex.times[-1]:.2f} s with the robot "
-                          f"{off:.4f} away from the last point: stopped short; "
+            up.message = (f"execution stopped at {ex.progress:.2f} s of {ex.times[-1]:.2f} s (no trajectory runs "
+                          f"and the robot stands {off:.4f} from its last point); "
                           f"{len(plan.events) - ex.next_event} scene events not applied"
                           + (f"; {', '.join(held)} stays attached" if held else ""))
         self._report_final(stamp, t, now, up)
