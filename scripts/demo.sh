@@ -21,6 +21,11 @@ case "$hosts" in
   *) echo "demo.sh: --hosts takes local or netns, not '$hosts'" >&2; exit 2 ;;
 esac
 "$REPO/scripts/setup.sh"
+_caller_package_path="${ROS_PACKAGE_PATH:-}"
 # shellcheck disable=SC1091
 source "$REPO/scripts/env.sh"
+# catkin's setup.bash resets ROS_PACKAGE_PATH: keep the caller's folders too (support packages,
+# generated cells for --robots), each once
+ROS_PACKAGE_PATH="$(printf '%s' "$ROS_PACKAGE_PATH:$_caller_package_path" | tr ':' '\n' | awk 'NF && !seen[$0]++' | paste -sd:)"
+export ROS_PACKAGE_PATH
 exec python -m lfd_demo.demo "${args[@]}"

@@ -72,7 +72,7 @@ class Cell:
         self.hosts = hosts or LOCAL             # where each node runs (lfd_demo.hosts)
         self.port = free_port()
         self.master, self.log_dir = master, log_dir
-        self.xacro, self.srdf, self.grasp = cell_paths(name)
+        self.xacro, self.srdf, self.grasp = cell_paths(name) if name in CELLS else _generated_paths(name)
         self.nodes = []
         self.result = {}
 
@@ -114,6 +114,7 @@ class Cell:
             if service:
                 node.wait_for_service(f"{self.ns}/{service}", timeout=180)
         if self.controller == "simple_message":
+            self.start_rsi()
             self.enable()
         if self.web:
             self.start_web_twin()
@@ -142,6 +143,8 @@ class Cell:
     def describe(self):
         if self.controller == "simulated":
             return "simulated"
+        if self.protocol == "kuka_rsi":
+            return f"kuka_rsi from the simulated KRC4, listening on UDP 127.0.0.1:{self.ports[0]}"
         return (f"{self.protocol} to the simulated {self.protocol} controller on "
                 f"127.0.0.1:{self.ports[0]}/{self.ports[1]}")
 
@@ -151,6 +154,22 @@ class Cell:
         args = [ns, f"_motion_port:={self.ports[0]}", f"_state_port:={self.ports[1]}"]
         if self.protocol == "motoros":
             args.append(f"_io_port:={self.ports[2]}")
+        if self.protocol == "kuka_rsi":       # the control server listens (rsi/listen_port), the KRC4 sends
+            import rospy
+            rospy.set_param(f"{self.ns}/rsi/listen_address", "127.0.0.1")
+            rospy.set_param(f"{self.ns}/rsi/listen_port", self.ports[0])
+            # as with kuka_rsi_hw_interface, the RSI program starts once the ROS side listens:
+            # start_rsi() runs it after the control server is up
+            self.rsi_args = [ns, "_protocol:=kuka_rsi", f"_port:={self.ports[0]}"]
+            return
+        self._start_sim(args)
+
+    def start_rsi(self):
+        """The simulated KRC4's RSI program, started once the control server listens."""
+        if getattr(self, "rsi_args", None):
+            self._start_sim(self.rsi_args)
+
+    def _start_sim(self, args):
         node = self.hosts.node(self.master, "lfd_robot_control", "sim_controller_node", args,
                                name=f"sim_controller_{self.name}").start()
         self.nodes.append(node)
@@ -392,7 +411,7 @@ def run(cells, keep=False, report_dir=None, controller="simulated", hosts=None, 
         task = mtdf.parse(started[0].result["mtdf"])
         rows = []
         for cell in started:
-            planner = core_planner(cell.name)
+            planner = core_planner(cell.name) if cell.name in CELLS else _generated_planner(cell.name)
             plan = cell.result["plan"]
             ex_t, ex_q, names = cell.result["executed"]
             final = placements_from_execution(planner.model, planner.tcp, plan.trajectory, plan.segments,
@@ -497,17 +516,43 @@ def write_report(folder, cell, planner, final, names, ex_t, ex_q):
 
 
 NATIVE_PROGRAMS = {"gp8": ("inform", "gp8.JBI"), "irb1600": ("rapid", "irb1600.mod")}
+NATIVE_SUFFIX = {"rapid": ".mod", "inform": ".JBI", "krl": ".src", "tp": ".ls"}
+_CELL_REFS = {}                 # cell name -> how --robots named it (a folder, package:// or a name)
+
+
+def _cell_files(name):
+    from lfd_task_planner.description.cell import locate
+    return locate(_CELL_REFS.get(name, name))
+
+
+def _generated_paths(name):
+    """(xacro, srdf, grasp_data) of a cell that is not one of lfd_robots' own (a generated cell
+    anywhere on ROS_PACKAGE_PATH, or a folder)."""
+    files = _cell_files(name)
+    return files.xacro, files.srdf, files.grasp_data
+
+
+def _generated_planner(name):
+    from .compare import make_planner
+    return make_planner(_cell_files(name))[0]
 
 
 def export_native_program(folder, cell, planner):
     """The cell's plan as the program its controller runs without ROS (docs/export.md):
     reduced to joint moves, each checked against the scene again before it is written."""
     from lfd_task_planner.export import ExportError, export_program
-    if cell.name not in NATIVE_PROGRAMS:
-        return
-    fmt, filename = NATIVE_PROGRAMS[cell.name]
+    if cell.name in NATIVE_PROGRAMS:
+        fmt, filename = NATIVE_PROGRAMS[cell.name]
+        where = cell.name
+    else:                                   # a generated cell: its vendor's format, when it has one
+        from lfd_task_planner.export import vendor_formats
+        where = _cell_files(cell.name).root
+        formats = vendor_formats(where)[0]
+        if len(formats) != 1 or not (where / "config" / "export.yaml").is_file():
+            return
+        fmt, filename = formats[0], f"{cell.name}{NATIVE_SUFFIX[formats[0]]}"
     try:
-        exported = export_program(folder / f"{cell.name}_planned_trajectory.yaml", cell.name, fmt,
+        exported = export_program(folder / f"{cell.name}_planned_trajectory.yaml", where, fmt,
                                   folder / filename, objects=_objects(), planner=planner)
     except ExportError as exc:
         raise Failure(f"/{cell.name}: program export refused: {exc}") from None
@@ -533,7 +578,9 @@ def _with_pose(obj, pose):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--robots", default=",".join(CELLS), help="comma-separated cells (default: both)")
+    parser.add_argument("--robots", default=",".join(CELLS),
+                        help="comma-separated cells (default: both): names (robots/NAME, or a package NAME_cell on "
+                             "ROS_PACKAGE_PATH, as generate_cell makes), folders or package:// URIs")
     parser.add_argument("--keep", action="store_true", help="keep everything running for inspection")
     parser.add_argument("--report", default=None, help="report folder (default reports/demo)")
     parser.add_argument("--web", action="store_true",
@@ -543,10 +590,17 @@ def main(argv=None):
                         help="simulated: in-process robots; simple_message: each cell's vendor protocol "
                              "(robots/*/config/controller.yaml) to a simulated controller of that protocol")
     args = parser.parse_args(argv)
-    cells = [c for c in args.robots.split(",") if c]
-    unknown = [c for c in cells if c not in CELLS]
-    if unknown:
-        parser.error(f"unknown robot(s) {unknown}; known: {list(CELLS)}")
+    from lfd_task_planner.description.cell import CellError, locate
+    cells = []
+    for ref in (c for c in args.robots.split(",") if c):
+        try:
+            files = locate(ref)
+        except CellError as exc:
+            parser.error(f"--robots: {exc}")
+        if files.name in cells:
+            parser.error(f"--robots: cell '{files.name}' given twice")
+        _CELL_REFS[files.name] = ref
+        cells.append(files.name)
     return run(cells, args.keep, args.report, args.controller, web=args.web)
 
 

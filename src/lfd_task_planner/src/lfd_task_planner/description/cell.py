@@ -174,7 +174,7 @@ def known_cells():
     names = set()
     robots = _robots_dir()
     if robots.is_dir():
-        names |= {d.name for d in robots.iterdir() if (d / "urdf").is_dir() and (d / "config").is_dir()}
+        names |= {d.name for d in robots.iterdir() if (d / "urdf" / f"{d.name}_cell.xacro").is_file()}
     try:
         import rospkg
         names |= {p[:-len("_cell")] for p in rospkg.RosPack().list() if p.endswith("_cell")}
