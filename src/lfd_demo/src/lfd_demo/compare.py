@@ -85,7 +85,7 @@ def compare_cell(files, task_text, objects, origin, search=True, span=0.3, step=
         row.placements_tried = 1
         row.transform = np.eye(4)
         if result.code != 1:
-            row.cause = result.message + (budget_hint(budget * 4) if result.code == ec.TIMED_OUT else "")
+            row.cause = result.message + (budget_hint(budget, search=False) if result.code == ec.TIMED_OUT else "")
             return row
     f = fig.figures(planner, result, objs)
     row.ok, row.trajectory = True, (planner, result)
@@ -97,10 +97,10 @@ def compare_cell(files, task_text, objects, origin, search=True, span=0.3, step=
     return row
 
 
-def budget_hint(budget):
+def budget_hint(budget, search=True):
     """What to do when planning ran out of time: the budget it had, and the option."""
-    return (f" (planning budget {budget:g} s per placement: give more with --budget, e.g. --budget "
-            f"{max(20.0, 4 * budget):g})")
+    had = f"{budget:g} s per placement" if search else f"{4 * budget:g} s (4 x --budget {budget:g}, no search)"
+    return f" (planning budget {had}: give more with --budget, e.g. --budget {max(20.0, 4 * budget):g})"
 
 
 def table(rows):
