@@ -156,6 +156,13 @@ def _parameterize_smooth(path, vmax, amax, dt):
     n = max(2, int(np.ceil(k * traj.duration / dt)) + 1)
     tau = np.linspace(0.0, traj.duration, n)
     q, qd, qdd = traj(tau), traj(tau, 1) / k, traj(tau, 2) / k ** 2
+    # the reported samples lie between the fine ones: hold the limits on them too
+    over = float(max(np.max(np.abs(qdd) / np.asarray(amax)), np.max(np.abs(qd) / np.asarray(vmax))))
+    if over > 1.0:
+        k2 = np.sqrt(over) * (1.0 + 1e-6)
+        k *= k2
+        tau = np.linspace(0.0, traj.duration, max(2, int(np.ceil(k * traj.duration / dt)) + 1))
+        q, qd, qdd = traj(tau), traj(tau, 1) / k, traj(tau, 2) / k ** 2
     q[0], q[-1] = path[0], path[-1]
     qd[0], qd[-1] = 0.0, 0.0
     return tau * k, q, qd, qdd
