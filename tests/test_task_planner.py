@@ -255,9 +255,9 @@ def test_the_wrist_does_not_wind_up(cell):
         assert result.code == ec.SUCCESS, result.message
         q = result.trajectory.positions[:, :6]
         assert np.all(np.abs(q - planner.mid_range) <= np.pi + 1e-6), np.abs(q).max(axis=0)
-        # and the accelerations as reported stay within the configured limit (were up to 17 % over)
+        # and the accelerations as reported stay within each joint's limit (were up to 17 % over)
         qdd = np.abs(result.trajectory.accelerations[:, :6])
-        assert qdd.max() <= planner.cfg.acceleration * (1 + 1e-6), qdd.max()
+        assert np.all(qdd <= planner.amax_arm * (1 + 1e-6)), qdd.max(axis=0) / planner.amax_arm
 
 
 def test_return_to_start_ends_the_program_where_it_began():

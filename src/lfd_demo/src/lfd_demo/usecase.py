@@ -39,5 +39,11 @@ def planner(cell, config=None):
     xacro, srdf_path, grasp = cell_paths(cell)
     model = RobotModel.from_file(xacro)
     semantic = srdf.parse(srdf_path.read_text())
+    limits = REPO / "robots" / cell / "config/joint_limits.yaml"
+    if limits.exists() and (config is None or config.joint_limits is None):
+        import dataclasses
+        from lfd_task_planner.task import PlannerConfig
+        from lfd_task_planner.task.joint_limits import read_joint_limits
+        config = dataclasses.replace(config or PlannerConfig(), joint_limits=read_joint_limits(limits))
     return TaskPlanner(model, ArmKinematics(model), GraspData.from_yaml(grasp.read_text()),
                        semantic.disabled_collisions, config)

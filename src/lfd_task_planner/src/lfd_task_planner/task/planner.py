@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import error_codes as ec
-from . import free_motion, timing
+from . import blending, free_motion, joint_limits, timing
 from .cartesian import straight_line
 from .grasps import score, shape_grasps
 from ..collision.placement import check_place
@@ -24,7 +24,12 @@ from .verify import verify
 @dataclass
 class PlannerConfig:
     velocity_scaling: float = 0.5          # fraction of the URDF joint velocity limits
-    acceleration: float = 4.0              # rad/s^2 (and m/s^2 for prismatic arm joints)
+    acceleration: float = None             # rad/s^2 for every arm joint; None: joint_limits (else 4.0)
+    joint_limits: dict = None              # joint -> joint_limits.JointLimit (the cell's joint_limits.yaml)
+    acceleration_scaling: float = 1.0      # fraction of the joint_limits accelerations
+    blend: bool = False                    # round the corners between gripper actions (blending.py)
+    max_blend: float = 0.1                 # rad of joint-space arc a blend may take either side of a corner
+    blend_zone: float = 0.02               # m: a blend leaves a straight stage only this near its free end
     gripper_acceleration: float = 0.5      # m/s^2 for the finger joints
     cartesian_step: float = 0.005          # m between IK points of straight motions
     joint_step: float = 0.005              # rad between collision checks of free motions (~5 mm at 1 m)
@@ -104,8 +109,9 @@ class TaskPlanner:
         self.attach_link, self.link_to_tcp = model.rigidly_attached(self.tcp)
         self.gripper_links = self._gripper_links()
         scale = self.cfg.velocity_scaling
-        self.vmax_arm = np.array([model.joints[j].velocity for j in self.arm_joints]) * scale
-        self.amax_arm = np.full(len(self.arm_joints), self.cfg.acceleration)
+        vmax, amax = joint_limits.arm_limits(model, self.arm_joints, self.cfg.joint_limits, scale,
+                                             self.cfg.acceleration, self.cfg.acceleration_scaling)
+        self.vmax_arm, self.amax_arm = np.array(vmax), np.array(amax)
         self.vmax_fingers = np.array([min(model.joints[j].velocity, 1.0) for j in self.finger_joints])
         self.velocity_limits = np.array([model.joints[j].velocity for j in self.joint_names])
         self.amax_fingers = np.full(len(self.finger_joints), self.cfg.gripper_acceleration)
@@ -207,9 +213,10 @@ class TaskPlanner:
         if contacts:
             raise PlanningFailure(ec.START_STATE_IN_COLLISION,
                                   f"start state in collision: {', '.join(' - '.join(p) for p in contacts)}")
-        builder = TrajectoryBuilder(self.joint_names, self.full(q_arm, fingers))
-        events = []
-        pending = []                 # arm pieces waiting to be timed together
+        program = blending.Program(self.joint_names, self.full(q_arm, fingers), self.arm_cols, self.finger_cols,
+                                   self.vmax_arm, self.amax_arm, self.vmax_fingers, self.amax_fingers,
+                                   self.cfg.sample_dt, blend=self.cfg.blend, max_blend=self.cfg.max_blend,
+                                   tcp=self._tcp_positions, blend_zone=self.cfg.blend_zone)
         poses = {k: v.pose.copy() for k, v in objects.items()}
         targets = []
         count = len(task.keyframes)
@@ -223,31 +230,23 @@ class TaskPlanner:
             plan, releases = self._plan_keyframes(pick, place, obj, objects, poses, t_place, q_arm, fingers,
                                                   deadline, cancelled)
             targets.extend((place.object, t) for t in releases)
-            # time and append: arm motions merge until a gripper action forces a stop
+            # arm stages blend into one motion until a gripper action forces a stop (blending.py)
             for piece in plan:
                 if piece[0] == "arm":
-                    pending.append(piece)
+                    program.arm(piece[1], piece[2], piece[3])
                     continue
-                self._flush(builder, pending)
-                pending = []
                 _, stage, kf, f_from, f_to = piece
-                ts, q, qd, qdd = timing.cubic_move(f_from, f_to, self.vmax_fingers, self.amax_fingers,
-                                                   self.cfg.sample_dt)
-                builder.append(ts, q, qd, qdd, self.finger_cols, kf.index, kf.type, kf.object, stage)
-                if stage.endswith("close"):
-                    events.append((builder.count - 1, "attach", kf.object, self.attach_link))
-                elif stage.endswith("release"):
-                    events.append((builder.count - 1, "detach", kf.object, self.attach_link))
+                event = ("attach" if stage.endswith("close") else "detach" if stage.endswith("release") else None)
+                program.gripper(stage, kf, f_from, f_to, event and (event, kf.object, self.attach_link))
             q_arm, fingers = plan[-1][3][-1], self._open()
             poses[pick.object] = t_place
             self.checker.move_object(pick.object, t_place)
             if feedback:
                 feedback(i + 1, count, "place", f"placed '{place.object}'")
         if self.cfg.return_to_start and count:
-            pending.append(self._return_home(q_arm, q_home, fingers, task.keyframes[-1], deadline, cancelled))
-        self._flush(builder, pending)
-        traj = builder.build()
-        problems = self.verify(traj, events, objects, targets)
+            piece = self._return_home(q_arm, q_home, fingers, task.keyframes[-1], deadline, cancelled)
+            program.arm(piece[1], piece[2], piece[3])
+        traj, events, problems = program.build(lambda tr, ev: self.verify(tr, ev, objects, targets))
         if problems:
             kf = self._keyframe_at(traj, getattr(problems[0], "point", None))
             where = f"keyframe {kf}: " if kf >= 0 else ""
@@ -297,6 +296,11 @@ class TaskPlanner:
             raise PlanningFailure(ec.PLANNING_FAILED, f"keyframe {last.index}: no collision-free path back "
                                   f"to the start configuration within {budget:.2f} s", last.index)
         return ("arm", "return", last, free_motion.densify(path, self.cfg.path_step))
+
+    def _tcp_positions(self, q_arm):
+        """TCP positions (N, 3) of arm configurations (N, dof)."""
+        t = self.arm.chain.fk_batch(q_arm) @ invert(self.arm.tip_from_link(self.tcp))
+        return t[:, :3, 3]
 
     def _open(self):
         return np.array(self.gd.pregrasp_posture, dtype=float)
