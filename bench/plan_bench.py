@@ -129,6 +129,41 @@ def program_figures(planner, task, objects, origin):
             float(np.abs(result.trajectory.accelerations[:, :6]).max()))
 
 
+CYCLE_SETTINGS = [   # (label, PlannerConfig keywords)
+    ("4 rad/s^2 every joint (the old setting)", dict(acceleration=4.0)),
+    ("joint_limits.yaml", dict()),
+    ("joint_limits.yaml, blend", dict(blend=True)),
+    ("joint_limits.yaml, 100 % speed", dict(velocity_scaling=1.0)),
+    ("joint_limits.yaml, 100 % speed, blend", dict(velocity_scaling=1.0, blend=True)),
+]
+
+
+def cycle_table(cells):
+    """The use case's program against its lower bound (blending.cycle_figures: per stretch
+    between gripper actions the slowest joint's minimum time for its travel on the same
+    path, within the same limits, plus the gripper actions' minimum times)."""
+    from lfd_demo import usecase
+    from lfd_task_planner import mtdf
+    from lfd_task_planner.task import PlannerConfig, blending
+    print("\n## Cycle time against its lower bound (the use case; velocity scaling 0.5 unless said)\n")
+    print("| robot | limits | cycle s | lower bound s | cycle / bound | standing s | gripper s | arm moves | stops |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for cell in cells:
+        for label, kw in CYCLE_SETTINGS:
+            planner = usecase.planner(cell, PlannerConfig(**kw))
+            objects, origin = usecase.workcell()
+            task = mtdf.parse((REPO / "tests/data/usecase_task.mtdf.yaml").read_text(), set(objects))
+            r = planner.plan(task, objects, origin, {}, budget=30.0)
+            if r.code != 1:
+                print(f"| {cell} | {label} | failed: {r.message[:80]} |")
+                continue
+            f = blending.cycle_figures(r.trajectory, planner.arm_cols, planner.vmax_arm, planner.amax_arm,
+                                       planner.finger_cols, planner.vmax_fingers, planner.amax_fingers)
+            print(f"| {cell} | {label} | {f.duration:.2f} | {f.lower_bound:.2f} | {f.ratio:.2f} | {f.standing:.2f} | "
+                  f"{f.gripper_time:.2f} | {f.arm_moves} | {f.stops} |")
+        sys.stdout.flush()
+
+
 def mesh_planner(cell, support_dir):
     """The cell's planner with the support package's own collision meshes (use_meshes:=true;
     `support_dir` holds the ROS-Industrial support packages): the geometric truth a
@@ -241,6 +276,7 @@ def main():
         fig = program_figures(planners[cell], task, objects, origin)
         if fig:
             print(f"| {cell} | {fig[0]:.2f} | {fig[1]:.2f} | {fig[2]:.2f} | {fig[3]:.2f} |")
+    cycle_table(cells)
     if not args.skip_workspace:
         workspace(planners, cells, args.grid, args.yaws, support_dir=args.check_meshes)
     if args.skip_scaling:
