@@ -31,6 +31,7 @@ KINDS = ("box", "sphere", "cylinder", "cone", "mesh", "plane")
 _CHUNK = 2048            # configurations per kernel call in the batch queries
 _TESSELLATION = 64       # sides of the polygon standing in for a cylinder or cone in distances
 _MESH_CACHE = {}         # (resolved filename, scale) -> _Geometry of a link mesh
+_MAX_PAIR_SETS = 64      # pair lists a checker keeps (per layout of bodies and allowed set)
 
 
 class CollisionError(ValueError):
@@ -318,7 +319,7 @@ class CollisionChecker:
         self._world = {}          # id -> _Body
         self._attached = {}       # id -> _Body
         self._tables = None
-        self._checks = {}         # frozenset of allowed pairs -> element pairs (current tables)
+        self._checks = {}         # (layout, allowed pairs, padding) -> element pairs, recent last
         self._request = fcl.CollisionRequest()
         self._distance_request = fcl.DistanceRequest()
 
@@ -548,6 +549,7 @@ class CollisionChecker:
             center.append(el.geometry.center)
             half.append(el.geometry.half)
             radius.append(el.geometry.radius)
+        tb.el_cylinder = np.array([el.geometry.kind == "cylinder" for el in tb.elements], np.int64)
         tb.el_frame = np.array(frame, np.int64)
         tb.el_local = np.array(local, float).reshape(-1, 3, 4)
         tb.el_center = np.array(center, float).reshape(-1, 3)
@@ -555,20 +557,27 @@ class CollisionChecker:
         tb.el_radius = np.array(radius, float)
         tb.world_box = np.array(world_box, float).reshape(-1, 3, 4)
         tb.el_plane = np.array(plane, float).reshape(-1, 5)
-        self._checks = {}
+        # what the pair lists depend on: per body its name, kind, link, touch links and
+        # which of its elements are planes (the planner attaches and detaches the same
+        # object over and over, and every time the same layouts come back)
+        tb.layout = tuple((b.name, b.kind, b.link, b.touch,
+                           tuple(el.geometry.plane is not None for el in b.elements)) for b in tb.bodies)
         tb.check = self._check_pairs(tb)
         self._tables = tb
         return tb
 
     def _check_pairs(self, tb):
-        """The element pairs the allowed-collision rules check, kept per set of rules (the
-        planner switches between a few: hand open, holding, releasing)."""
-        key = frozenset(self._allowed)
-        if key not in self._checks:
-            if len(self._checks) > 64:
-                self._checks.clear()
-            self._checks[key] = self._pairs(tb, self._checked_body_pairs(tb))
-        return self._checks[key]
+        """The element pairs the allowed-collision rules check, kept per layout of bodies and
+        set of rules (the planner switches between a few: hand open, holding, releasing),
+        at most _MAX_PAIR_SETS of them (the least recently used goes first)."""
+        key = (tb.layout, frozenset(self._allowed), self._padding)
+        ps = self._checks.pop(key, None)
+        if ps is None:
+            ps = self._pairs(tb, self._checked_body_pairs(tb))
+            if len(self._checks) >= _MAX_PAIR_SETS:
+                del self._checks[next(iter(self._checks))]
+        self._checks[key] = ps
+        return ps
 
     @staticmethod
     def _world_rows(el, body_pose):
@@ -643,7 +652,7 @@ class CollisionChecker:
         flags = np.empty((n, len(ps.pairs)), np.bool_)
         if len(ps.pairs) or tb.n_robot:
             broad_phase(qs, self._jpre, self._jaxis, self._jint, self._jmo, tb.el_frame, tb.el_local,
-                        tb.el_center, tb.el_half, tb.el_radius, tb.el_plane, tb.world_box,
+                        tb.el_center, tb.el_half, tb.el_radius, tb.el_plane, tb.el_cylinder, tb.world_box,
                         ps.pairs, ps.pad, poses, flags)
         return _Poses(poses), flags
 

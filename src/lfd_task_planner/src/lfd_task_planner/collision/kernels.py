@@ -6,7 +6,9 @@ cover of the cell set-up (description/joint_space_cover.py), one copy of each:
   movable joint; fixed joints folded into the next joint's origin), mimic joints included;
 - `obb_overlap`: the separating-axis test of two oriented boxes, box a grown by a pad;
 - `broad_phase`: the checker's broad phase of N configurations (element poses, bounding
-  spheres, then `obb_overlap` or a box-against-half-space test per pair);
+  spheres, then `obb_overlap` or a box-against-half-space test per pair, and for a cylinder
+  `cylinder_apart`);
+- `cylinder_apart`: separating axes between a cylinder (its exact extent) and a box;
 - `frames_batch`, `leaves_overlap`, `overlap_batch`: the cover's moving frames of N
   configurations and whether the leaf boxes of two links overlap.
 
@@ -25,6 +27,7 @@ import numpy as np
 from numba import njit
 
 EPS = 1e-9              # broad-phase slack: never let rounding drop a touching pair
+CYLINDER_SLACK = 1e-5   # m: a cylinder is only called apart beyond FCL's own tolerances
 
 
 def joint_tables(model):
@@ -146,12 +149,49 @@ def obb_overlap(ra, ca, ha, rb, cb, hb, pad, rot, arot):
 
 # ------------------------------------------------------- the checker's broad phase
 @njit(cache=True)
+def cylinder_apart(rc, cc, radius, half_len, rb, cb, hb, pad):
+    """True when an axis separates a cylinder (rotation rc, its axis the third column, centre
+    cc, radius, half length) from a box (rotation rb with the box axes as columns, centre cb,
+    half sizes hb) by more than pad + CYLINDER_SLACK. The axes tried: the box's three, the
+    cylinder's, their cross products and the line between the centres, with the cylinder's
+    exact extent along each (radius * sin + half length * |cos|). A box that bounds a shape
+    (its oriented bounding box) gives a test for that shape: apart here, apart there."""
+    a0, a1, a2 = rc[0, 2], rc[1, 2], rc[2, 2]
+    d0, d1, d2 = cb[0] - cc[0], cb[1] - cc[1], cb[2] - cc[2]
+    gap = pad + CYLINDER_SLACK
+    for k in range(8):
+        if k < 3:
+            u0, u1, u2 = rb[0, k], rb[1, k], rb[2, k]
+        elif k == 3:
+            u0, u1, u2 = a0, a1, a2
+        elif k < 7:
+            b0, b1, b2 = rb[0, k - 4], rb[1, k - 4], rb[2, k - 4]
+            u0, u1, u2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        else:
+            u0, u1, u2 = d0, d1, d2
+        norm = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        if norm < 1e-6:
+            continue
+        u0, u1, u2 = u0 / norm, u1 / norm, u2 / norm
+        c = u0 * a0 + u1 * a1 + u2 * a2
+        extent = radius * math.sqrt(max(0.0, 1.0 - c * c)) + half_len * abs(c)
+        for i in range(3):
+            extent += hb[i] * abs(u0 * rb[0, i] + u1 * rb[1, i] + u2 * rb[2, i])
+        if abs(u0 * d0 + u1 * d1 + u2 * d2) > extent + gap:
+            return True
+    return False
+
+
+@njit(cache=True)
 def broad_phase(qs, jpre, jaxis, jint, jmo, el_frame, el_local, el_center, el_half, el_radius,
-                 el_plane, world_box, pairs, pair_pad, poses, flags):
+                 el_plane, el_cylinder, world_box, pairs, pair_pad, poses, flags):
     """For every configuration: the pose of each robot element (into poses, N x R x 3 x 4)
     and which element pairs may touch (flags, N x P). Pair (a, b, kind): a is a robot
     element; kind 0: b is a robot element, 1: b is world element b - R, 2: b is a plane
-    (world element b - R, el_plane = normal, -, offset)."""
+    (world element b - R, el_plane = normal, -, offset). el_cylinder[e] is 1 for a cylinder
+    (el_half = radius, radius, half length), whose pairs that overlap as boxes also get
+    `cylinder_apart` (its bounding box is loose: a wrist next to a cylinder flange overlaps
+    it as a box in most configurations)."""
     n_frames = jpre.shape[0] + 1
     n_robot = el_frame.shape[0]
     n_all = el_center.shape[0]
@@ -189,12 +229,15 @@ def broad_phase(qs, jpre, jaxis, jint, jmo, el_frame, el_local, el_center, el_ha
                 dz = centers[a, 2] - centers[b, 2]
                 reach = el_radius[a] + el_radius[b] + pad + EPS
                 if dx * dx + dy * dy + dz * dz <= reach * reach:
-                    if kind == 0:
-                        ok = obb_overlap(poses[n, a], centers[a], el_half[a], poses[n, b], centers[b],
-                                         el_half[b], pad, rot, arot)
-                    else:
-                        ok = obb_overlap(poses[n, a], centers[a], el_half[a], world_box[b - n_robot],
-                                         centers[b], el_half[b], pad, rot, arot)
+                    gb = poses[n, b] if kind == 0 else world_box[b - n_robot]
+                    ok = obb_overlap(poses[n, a], centers[a], el_half[a], gb, centers[b], el_half[b], pad,
+                                     rot, arot)
+                    if ok and el_cylinder[a] == 1:
+                        ok = not cylinder_apart(poses[n, a], centers[a], el_half[a, 0], el_half[a, 2], gb,
+                                                centers[b], el_half[b], pad)
+                    if ok and el_cylinder[b] == 1:
+                        ok = not cylinder_apart(gb, centers[b], el_half[b, 0], el_half[b, 2], poses[n, a],
+                                                centers[a], el_half[a], pad)
             flags[n, p] = ok
 
 

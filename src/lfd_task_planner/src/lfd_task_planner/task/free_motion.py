@@ -1,5 +1,6 @@
 """Collision-free joint-space motions: the straight joint line when it is free (most moves
 in an open cell), otherwise OMPL's RRTConnect with path simplification."""
+import math
 import time
 
 import numpy as np
@@ -41,6 +42,50 @@ def segment_free(a, b, is_valid, max_step, valid_batch=None):
     return all(is_valid(pts[i]) for i in order)
 
 
+_VALIDATOR_CLASS = None
+
+
+def _motion_validator(si, space, dof, valid_batch):
+    """OMPL's DiscreteMotionValidator with the same states checked (the end state and the
+    interior points k/n of the joint line, n = ceil(|b - a| / longest valid segment), the
+    start taken as valid), but in two batched calls of valid_batch instead of one Python
+    callback per state: a coarse pass (every stride-th state and the end) that finds most
+    collisions, then the rest. One class for the process (OMPL's bindings register it)."""
+    global _VALIDATOR_CLASS
+    if _VALIDATOR_CLASS is None:
+        from ompl import base as ob
+
+        class BatchMotionValidator(ob.MotionValidator):
+            def __init__(self, si, space, dof, valid_batch):
+                super().__init__(si)
+                self.space, self.dof, self.valid_batch, self.segment = space, dof, valid_batch, None
+
+            def checkMotion(self, s1, s2, *last_valid):
+                if last_valid:       # the (state, fraction) form: the planners used here do not call it
+                    raise NotImplementedError("checkMotion with lastValid")
+                if self.segment is None:     # known once OMPL has set the space up
+                    self.segment = self.space.getLongestValidSegmentLength()
+                dof = self.dof
+                a = np.array([s1[i] for i in range(dof)])
+                b = np.array([s2[i] for i in range(dof)])
+                d = b - a
+                nd = max(1, int(math.ceil(math.sqrt(float(np.dot(d, d))) / self.segment)))
+                k = np.arange(1, nd + 1)
+                stride = max(1, nd // 32)
+                coarse = (k % stride == 0) | (k == nd)
+                for sel in (coarse, ~coarse):
+                    if sel.any():
+                        pts = a + d * (k[sel] / nd)[:, None]
+                        if sel[-1]:
+                            pts[-1] = b          # the end state exactly, as OMPL checks it
+                        if not np.all(self.valid_batch(pts)):
+                            return False
+                return True
+
+        _VALIDATOR_CLASS = BatchMotionValidator
+    return _VALIDATOR_CLASS(si, space, dof, valid_batch)
+
+
 def plan(q_start, q_goal, is_valid, lower, upper, budget=1.0, max_step=0.05, simplify=True,
          cancelled=None, slice_s=0.1, valid_batch=None):
     """Joint path (K, dof) from q_start to q_goal whose every max_step-spaced configuration
@@ -67,6 +112,9 @@ def plan(q_start, q_goal, is_valid, lower, upper, budget=1.0, max_step=0.05, sim
     si = setup.getSpaceInformation()
     # OMPL's resolution is a fraction of the space's extent; convert max_step to it
     si.setStateValidityCheckingResolution(max(1e-4, max_step / space.getMaximumExtent()))
+    if valid_batch is not None:
+        validator = _motion_validator(si, space, dof, valid_batch)
+        si.setMotionValidator(validator)
     start, goal = space.allocState(), space.allocState()
     for i in range(dof):
         start[i], goal[i] = float(q_start[i]), float(q_goal[i])
@@ -78,9 +126,14 @@ def plan(q_start, q_goal, is_valid, lower, upper, budget=1.0, max_step=0.05, sim
         if left <= 0 or (cancelled is not None and cancelled()):
             return None
         setup.solve(float(min(slice_s, left)))
-    if simplify:
-        setup.simplifySolution(max(0.01, min(0.2, budget - (time.perf_counter() - t0))))
     path = setup.getSolutionPath()
+    if simplify:
+        # a fixed amount of shortening rather than SimpleSetup.simplifySolution's time limit
+        # (0.2 s per motion, spent in full: its B-spline and shortcut rounds repeat until the
+        # time is up): the rope shortcut (deterministic), then random vertex reduction
+        simplifier = setup.getPathSimplifier()
+        simplifier.ropeShortcutPath(path)
+        simplifier.reduceVertices(path)
     pts = np.array([[path.getState(k)[i] for i in range(dof)] for k in range(path.getStateCount())])
     pts[0], pts[-1] = q_start, q_goal
     return pts
