@@ -8,7 +8,8 @@ import pytest
 
 from lfd_demo import usecase
 from lfd_task_planner.robot_model import expand_xacro
-from polling import wait_for
+from polling import wait_for, wait_until
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 TASK_TEXT = (REPO / "tests/data/usecase_task.mtdf.yaml").read_text()
@@ -234,3 +235,34 @@ def test_a_scene_server_stopped_by_its_scene_file_is_named(rosrun, rospy_client,
     assert res.error_code.val == MoveItErrorCodes.COMMUNICATION_FAILURE
     assert res.message.startswith("the planner has no planning scene: ") and "bad_scene.yaml" in res.message, \
         res.message
+
+
+def test_the_cells_joint_limits_time_the_plan(cell_nodes, rospy_client, rosrun, descriptions):
+    """robot_description_planning (the cell's joint_limits.yaml, MoveIt's place for it) sets each
+    joint's acceleration: every arm joint of the plan stays within it; a bad entry stops the
+    node naming the key."""
+    import yaml
+    from lfd_msgs.msg import MoveItErrorCodes
+    limits = yaml.safe_load((REPO / "robots/gp8/config/joint_limits.yaml").read_text())
+    rospy_client.set_param("/gp8/robot_description_planning", limits)
+    try:
+        _, plan, _ = cell_nodes("gp8")
+        res = plan(TASK_TEXT, origin_msg(), 30.0)
+        assert res.error_code.val == MoveItErrorCodes.SUCCESS, res.message
+        names = res.trajectory.joint_names
+        acc = np.array([p.accelerations for p in res.trajectory.points])
+        for j, name in enumerate(names):
+            entry = limits["joint_limits"].get(name)
+            if entry and entry.get("has_acceleration_limits"):
+                assert np.max(np.abs(acc[:, j])) <= entry["max_acceleration"] * (1 + 1e-6), name
+        bad = {"joint_limits": {"joint_1_s": {"has_acceleration_limits": True}}}
+        rospy_client.set_param("/gp8_badlimits/robot_description_planning", bad)
+        urdf, srdf, grasp = descriptions["gp8"]
+        rospy_client.set_param("/gp8_badlimits/robot_description", urdf)
+        rospy_client.set_param("/gp8_badlimits/robot_description_semantic", srdf)
+        node = rosrun("lfd_task_planner", "task_planner_node", "__ns:=/gp8_badlimits", f"_grasp_data:={grasp}",
+                      name="planner_badlimits")
+        assert wait_until(lambda: not node.alive(), 60), "the node should stop on a bad joint_limits entry"
+        assert "joint_limits.joint_1_s.max_acceleration: missing" in node.log_text()
+    finally:
+        rospy_client.delete_param("/gp8/robot_description_planning")
