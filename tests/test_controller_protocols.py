@@ -180,7 +180,7 @@ def test_download_sends_every_point_as_topic_and_the_controller_runs_at_the_end(
 # --- protocol selection ------------------------------------------------------------------------
 
 def test_protocol_table_and_settings_are_checked(joints):
-    assert set(PROTOCOLS) == {"ros_industrial", "ros_industrial_download", "abb_rapid", "motoros"}
+    assert set(PROTOCOLS) == {"ros_industrial", "ros_industrial_download", "abb_rapid", "motoros", "kuka_rsi"}
     with pytest.raises(ValueError, match="unknown controller protocol 'kuka'"):
         make_backend("kuka", joints)
     with pytest.raises(ValueError, match="protocol abb_rapid does not take robot_id"):
