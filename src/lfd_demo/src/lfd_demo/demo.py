@@ -160,7 +160,9 @@ class Cell:
             rospy.set_param(f"{self.ns}/rsi/listen_port", self.ports[0])
             # as with kuka_rsi_hw_interface, the RSI program starts once the ROS side listens:
             # start_rsi() runs it after the control server is up
-            self.rsi_args = [ns, "_protocol:=kuka_rsi", f"_port:={self.ports[0]}"]
+            # RSI's 12 ms IPO mode (a KRC4 also runs 4 ms, IPO_FAST): a demo shares its cores with
+            # every node of the stack, and the simulated KRC4 stops RSI after 100 late answers
+            self.rsi_args = [ns, "_protocol:=kuka_rsi", f"_port:={self.ports[0]}", "_cycle:=0.012"]
             return
         self._start_sim(args)
 

@@ -28,6 +28,7 @@ What this back-end adds:
 import logging
 import math
 import socket
+import sys
 import threading
 import time
 
@@ -42,6 +43,7 @@ log = logging.getLogger("lfd_robot_control.kuka_rsi.client")
 ERROR_NOT_CONNECTED = -1001
 ERROR_CONNECTION_LOST = -1002
 ERROR_LATE = -1008               # the controller counted late answers during the trajectory
+SWITCH_INTERVAL = 0.0005         # s: the longest another Python thread may hold up the answer
 
 
 class _Run:
@@ -110,6 +112,10 @@ class RsiBackend(Backend):
         self.sock.bind((host, self.port))
         self.port = self.sock.getsockname()[1]
         self.sock.settimeout(0.05)
+        # the answer must go out within the RSI cycle (4 ms); Python's default thread switch
+        # interval (5 ms) would let any other thread of the node hold it back past the cycle
+        if sys.getswitchinterval() > SWITCH_INTERVAL:
+            sys.setswitchinterval(SWITCH_INTERVAL)
         self._thread = threading.Thread(target=self._loop, daemon=True, name="rsi")
         self._thread.start()
 

@@ -89,6 +89,8 @@ class KukaRsiController:
             return np.radians(self.actual)
 
     def start(self):
+        if sys.getswitchinterval() > 0.0005:      # its cycle must not wait for other threads
+            sys.setswitchinterval(0.0005)
         self.rsi_on()
         self._thread = threading.Thread(target=self._loop, daemon=True, name="rsi-sim")
         self._thread.start()
