@@ -44,7 +44,6 @@ ARMS = {
 COUPLINGS = {"gp8": [], "irb1600": [], "irb2400": [{"axis": 3, "from": 2, "factor": 1.0}], "kr6": [],
              "lrmate": [{"axis": 3, "from": 2, "factor": -1.0}]}
 BY_COMMAND = "irb2400"          # made with the real rosrun command; the others through main()
-MAX_SECONDS = 20.0              # per cell here (warm: 2-4 s; bench/cell_bench.py measures)
 
 
 @pytest.fixture(scope="module")
@@ -162,7 +161,7 @@ def _load(folder):
 def test_cell_folder(cells, name):
     from lfd_task_planner import srdf
     folder, seconds, printed = cells[name]
-    assert seconds < MAX_SECONDS, f"{name}: {seconds:.1f} s"
+    print(f"{name}: generated in {seconds:.1f} s")   # a figure, not a bound: bench/ measures it
     files, robot, _ = _load(folder)
     assert files.name == name and files.xacro.read_text().count("$(find ") >= 2
     xacro_text = files.xacro.read_text()
