@@ -138,11 +138,11 @@ def test_compare_plans_every_cell_and_writes_the_placement(cells, env, tmp_path)
         assert r["reach"] and r["reach"] > 0.5                # the arm's own reach, m
 
 
-def test_plan_mtdf_takes_the_scene_servers_task_origin(cells, env, ros_master, rospy_client, rosrun):
+def test_plan_mtdf_takes_the_scene_servers_task_origin(cells, env, ros_master, rospy_client, rosrun, monkeypatch):
     """The real nodes for the KR 6 cell: scene server with the workcell, task planner; plan_mtdf
     without --origin plans at the scene's task origin and says where it came from."""
     from lfd_task_planner.description.cell import CellFiles
-    os.environ["ROS_PACKAGE_PATH"] = env["ROS_PACKAGE_PATH"]
+    monkeypatch.setenv("ROS_PACKAGE_PATH", env["ROS_PACKAGE_PATH"])
     files = CellFiles(cells["akr6"], "akr6")
     for key, value in files.parameters().items():
         rospy_client.set_param(f"/akr6/{key}", value)
@@ -155,7 +155,7 @@ def test_plan_mtdf_takes_the_scene_servers_task_origin(cells, env, ros_master, r
     assert "error_code: 1" in proc.stdout
 
 
-def test_refusals_name_the_fix_that_works(env, tmp_path):
+def test_refusals_name_the_fix_that_works(env, tmp_path, monkeypatch):
     """Each message, then its fix: the command succeeds (or the message says why the input
     cannot be used at all)."""
     gen = ["rosrun", "lfd_task_planner", "generate_cell"]
@@ -169,7 +169,7 @@ def test_refusals_name_the_fix_that_works(env, tmp_path):
                env).returncode == 0
     # no tool0 (as the MH5): the link the chain ends at, and the rotation it needs
     from lfd_task_planner.description.model import expand_xacro
-    os.environ["ROS_PACKAGE_PATH"] = env["ROS_PACKAGE_PATH"]
+    monkeypatch.setenv("ROS_PACKAGE_PATH", env["ROS_PACKAGE_PATH"])
     urdf = expand_xacro(SHARED_RI / "kuka_kr6_support/urdf/kr6r900sixx.xacro")
     urdf = re.sub(r'<link name="tool0"\s*/>|<link name="tool0">.*?</link>', "", urdf, flags=re.S)
     urdf = re.sub(r'<joint name="flange-tool0".*?</joint>', "", urdf, flags=re.S)

@@ -22,10 +22,20 @@ SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 ROS_INDUSTRIAL = SHARED / "ros-industrial"
 needs_shared = pytest.mark.skipif(not ROS_INDUSTRIAL.is_dir(), reason="../shared is absent")
 
-if ROS_INDUSTRIAL.is_dir() and str(ROS_INDUSTRIAL) not in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
-    # xacro's $(find) and package:// meshes of the support packages go through rospkg
-    os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(
-        p for p in (os.environ.get("ROS_PACKAGE_PATH", ""), str(ROS_INDUSTRIAL)) if p)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def support_packages_on_the_path():
+    """xacro's $(find) and package:// meshes of the support packages go through rospkg; the
+    path is restored after this module (other modules must not see ../shared by accident)."""
+    saved = os.environ.get("ROS_PACKAGE_PATH")
+    if ROS_INDUSTRIAL.is_dir() and str(ROS_INDUSTRIAL) not in (saved or "").split(os.pathsep):
+        os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(p for p in (saved or "", str(ROS_INDUSTRIAL)) if p)
+    yield
+    if saved is None:
+        os.environ.pop("ROS_PACKAGE_PATH", None)
+    else:
+        os.environ["ROS_PACKAGE_PATH"] = saved
 
 CELLS = {
     "gp8": dict(links=["base_link", "link_1_s", "link_2_l", "link_3_u", "link_4_r", "link_5_b", "link_6_t"]),

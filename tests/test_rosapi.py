@@ -106,6 +106,11 @@ class Client:
         return roslibpy.Service(self.ros, name, stype).call(roslibpy.ServiceRequest(args or {}), timeout=10)
 
 
+def rospy_has(name):
+    import rospy
+    return rospy.has_param(name)
+
+
 def test_rosapi_with_roslibpy_within_the_profile(cell):
     with Client(url(cell, "recorder")) as rec, Client(url(cell, "operator")) as op:
         topics = rec.call("/rosapi/topics", "rosapi/Topics")
@@ -151,7 +156,11 @@ def test_rosapi_with_roslibpy_within_the_profile(cell):
         value = rec.call("/rosapi/get_param", "rosapi/GetParam", {"name": "/gp8/robot_description"})["value"]
         assert json.loads(value).startswith("<?xml") or "<robot" in json.loads(value)
         ns = json.loads(rec.call("/rosapi/get_param", "rosapi/GetParam", {"name": "/gp8"})["value"])
-        assert list(ns) == ["robot_description"]                 # a namespace: only what may be read
+        # a namespace: only what may be read (other tests of this session's master may have set
+        # the semantic description too; controller_joint_names and secret_setting are set here)
+        readable = {"robot_description"} | ({"robot_description_semantic"}
+                                            if rospy_has("/gp8/robot_description_semantic") else set())
+        assert set(ns) == readable
         for name in ("/gp8/secret_setting", "/rb_compat_token/token", "/rb_compat_token"):
             with pytest.raises(roslibpy.core.ServiceException) as refused:
                 rec.call("/rosapi/get_param", "rosapi/GetParam", {"name": name})
