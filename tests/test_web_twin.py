@@ -521,8 +521,12 @@ def test_demonstrate_plan_execute_twice_in_one_session_from_where_the_robot_stan
         page.wait(lambda: (page.twin("execution") or {}).get("state") in ("done", "refused", "failed"), 90,
                   f"cycle {cycle}: the execution did not end")
         execution = page.twin("execution")
+        assert execution["state"] == "done", (execution, top_of_panel(page))
+        # the control server's line comes on its own topic: wait for it to be shown
+        page.wait(lambda: top_of_panel(page)[1].startswith("Executed: the robot reached the end of the plan")
+                  and (page.twin("execution") or {}).get("message"), 15, f"cycle {cycle}: no result line on top")
+        execution = page.twin("execution")
         hidden, text, top, kind = top_of_panel(page)
-        assert execution["state"] == "done", (execution, text)
         assert not hidden and kind == "ok" and text.startswith("Executed: the robot reached the end of the plan")
         assert execution["message"] and execution["message"] in text      # the control server's own line
         assert top < 80, top                                              # under the title, not below the fold
