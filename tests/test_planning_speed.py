@@ -161,3 +161,60 @@ def test_batched_motion_validator_checks_what_ompl_checks():
     for ok, s_plain, s_batched in zip(plain, plain_states, batched_states):
         if ok:                       # every state checked (a refusal may stop at any one)
             assert s_plain == s_batched
+
+
+def _use_case():
+    from lfd_demo import usecase
+    from lfd_task_planner import mtdf
+    objects, origin = usecase.workcell()
+    task = mtdf.parse((REPO / "tests/data/usecase_task.mtdf.yaml").read_text(), set(objects))
+    return objects, origin, task
+
+
+def test_repeated_plans_make_no_new_fcl_objects(monkeypatch):
+    """python-fcl leaks with every CollisionObject it makes (issue 24.4: 11 KB a plan): once
+    a planner has planned a scene, planning it again makes none (scene, attach and detach,
+    distances and place checks reuse theirs)."""
+    import fcl
+    from lfd_demo import usecase
+    planner = usecase.planner("gp8")
+    objects, origin, task = _use_case()
+    for _ in range(2):
+        assert planner.plan(task, objects, origin, {}, budget=30).code == 1
+    made = []
+    real = fcl.CollisionObject
+
+    def counting(*args, **kwargs):
+        made.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(fcl, "CollisionObject", counting)
+    for _ in range(2):
+        assert planner.plan(task, objects, origin, {}, budget=30).code == 1
+    assert made == []
+    from lfd_task_planner.collision import geometry_distance, make_geometry
+    far = np.eye(4)
+    far[0, 3] = 1.0
+    assert abs(geometry_distance(make_geometry("box", (0.1, 0.2, 0.3)), np.eye(4),
+                                 make_geometry("box", (0.1, 0.2, 0.3)), far) - 0.9) < 1e-6
+    made.clear()
+    geometry_distance(make_geometry("box", (0.1, 0.2, 0.3)), np.eye(4), make_geometry("box", (0.1, 0.2, 0.3)), far)
+    assert made == []
+
+
+@pytest.mark.parametrize("name", ["gp8", "irb1600"])
+def test_warm_up_plans_its_own_task_and_changes_no_answer(name):
+    """warm_up plans a synthetic pick and place of the cell; the use case then plans as on a
+    planner that was not warmed up (same code, message, keyframe segments)."""
+    from lfd_demo import usecase
+    from lfd_task_planner.task.warm_up import warm_up
+    warmed, cold = usecase.planner(name), usecase.planner(name)
+    report = warm_up(warmed)
+    assert report.planned, report.note
+    objects, origin, task = _use_case()
+    a = warmed.plan(task, objects, origin, {}, budget=30)
+    b = cold.plan(task, objects, origin, {}, budget=30)
+    assert (a.code, a.message) == (b.code, b.message) == (1, "planned 8 keyframes")
+    assert [(s.keyframe_index, s.stage) for s in a.trajectory.segments] == \
+        [(s.keyframe_index, s.stage) for s in b.trajectory.segments]
+    np.testing.assert_allclose(a.trajectory.positions[-1], b.trajectory.positions[-1], atol=1e-9)

@@ -20,6 +20,7 @@ Conventions (all poses 4x4 in the model's root frame, normally base_link):
             its distance is below `padding`. Self-collision is not padded.
 """
 import math
+import threading
 
 import fcl
 import numpy as np
@@ -32,6 +33,15 @@ _CHUNK = 2048            # configurations per kernel call in the batch queries
 _TESSELLATION = 64       # sides of the polygon standing in for a cylinder or cone in distances
 _MESH_CACHE = {}         # (resolved filename, scale) -> _Geometry of a link mesh
 _MAX_PAIR_SETS = 64      # pair lists a checker keeps (per layout of bodies and allowed set)
+# python-fcl 0.7 leaks about 32 bytes with every fcl.CollisionObject it makes (never given
+# back when the object goes): ~11 KB a plan, when every distance, every scene and every
+# attach or detach made new ones. So collision objects are made once and reused: primitive
+# geometry is shared per (kind, dims), each geometry keeps two scratch objects for distances
+# (geometry_distance, placement), and a checker reuses the objects of the bodies it drops.
+_GEOMETRIES = {}         # (kind, dims) -> _Geometry of a primitive, at most _MAX_GEOMETRIES
+_MAX_GEOMETRIES = 1024
+_MAX_SPARE = 16          # spare collision objects a checker keeps per geometry
+_SCRATCH_LOCK = threading.Lock()
 
 
 class CollisionError(ValueError):
@@ -52,6 +62,19 @@ class _Geometry:
         self.vertices = vertices
         self.plane = plane           # (unit normal, offset): solid where n . x <= offset
         self._proxy = None
+        self._scratch = {}           # (slot, proxy) -> a collision object for distances
+
+    def scratch(self, slot, t, proxy=False):
+        """This geometry's reusable collision object number `slot` (0 or 1: the two sides
+        of a pair may be one geometry), of its distance proxy when `proxy`, posed at t.
+        Callers hold _SCRATCH_LOCK."""
+        key = (slot, proxy)
+        obj = self._scratch.get(key)
+        if obj is None:
+            obj = self._scratch[key] = fcl.CollisionObject(self.proxy if proxy else self.fcl, fcl.Transform())
+        obj.setRotation(np.ascontiguousarray(t[:3, :3]))
+        obj.setTranslation(np.ascontiguousarray(t[:3, 3]))
+        return obj
 
     @property
     def proxy(self):
@@ -122,7 +145,24 @@ def _mesh_geometry(vertices, triangles, label):
 
 
 def make_geometry(kind, dims):
-    """_Geometry of one shape (see the module docstring for kinds and dimensions)."""
+    """_Geometry of one shape (see the module docstring for kinds and dimensions); one per
+    primitive kind and dimensions (shared: geometry is never changed), a new one per mesh."""
+    if kind == "mesh":
+        return _make_geometry(kind, dims)
+    try:
+        key = (kind, tuple(float(d) for d in dims))
+    except (TypeError, ValueError):
+        return _make_geometry(kind, dims)           # raises the error that names the problem
+    geometry = _GEOMETRIES.get(key)
+    if geometry is None:
+        geometry = _make_geometry(kind, dims)
+        if len(_GEOMETRIES) >= _MAX_GEOMETRIES:
+            _GEOMETRIES.clear()
+        _GEOMETRIES[key] = geometry
+    return geometry
+
+
+def _make_geometry(kind, dims):
     if kind == "box":
         x, y, z = _positive(dims, 3, kind)
         half = np.array([x, y, z]) / 2.0
@@ -199,9 +239,9 @@ class _Element:
     """One shape of a body: geometry, pose in the body frame, FCL object (and the one
     for distances, made on first use); `world` is the pose of a world object's shape."""
 
-    def __init__(self, geometry, local):
+    def __init__(self, geometry, local, obj=None):
         self.geometry, self.local = geometry, np.asarray(local, float)
-        self.obj = fcl.CollisionObject(geometry.fcl, fcl.Transform())
+        self.obj = fcl.CollisionObject(geometry.fcl, fcl.Transform()) if obj is None else obj
         self.world = None
         self._dobj = None
 
@@ -272,14 +312,12 @@ def geometry_distance(ga, ta, gb, tb):
         shape, t, plane, tp = (ga, ta, gb, tb) if gb.plane is not None else (gb, tb, ga, ta)
         n = tp[:3, :3] @ plane.plane[0]
         return max(0.0, _plane_gap(shape, t, n, plane.plane[1] + n @ tp[:3, 3]))
-    oa = fcl.CollisionObject(ga.fcl, fcl.Transform(ta[:3, :3], ta[:3, 3]))
-    ob = fcl.CollisionObject(gb.fcl, fcl.Transform(tb[:3, :3], tb[:3, 3]))
-    if fcl.collide(oa, ob, fcl.CollisionRequest()):
-        return 0.0
-    if "sphere" not in (ga.kind, gb.kind):
-        oa = fcl.CollisionObject(ga.proxy, fcl.Transform(ta[:3, :3], ta[:3, 3]))
-        ob = fcl.CollisionObject(gb.proxy, fcl.Transform(tb[:3, :3], tb[:3, 3]))
-    return max(0.0, float(fcl.distance(oa, ob, fcl.DistanceRequest())))
+    with _SCRATCH_LOCK:
+        if fcl.collide(ga.scratch(0, ta), gb.scratch(1, tb), fcl.CollisionRequest()):
+            return 0.0
+        proxy = "sphere" not in (ga.kind, gb.kind)
+        oa, ob = ga.scratch(0, ta, proxy), gb.scratch(1, tb, proxy)
+        return max(0.0, float(fcl.distance(oa, ob, fcl.DistanceRequest())))
 
 
 class _Tables:
@@ -320,6 +358,7 @@ class CollisionChecker:
         self._attached = {}       # id -> _Body
         self._tables = None
         self._checks = {}         # (layout, allowed pairs, padding) -> element pairs, recent last
+        self._spare = {}          # _Geometry -> collision objects of dropped bodies (see _MAX_SPARE)
         self._request = fcl.CollisionRequest()
         self._distance_request = fcl.DistanceRequest()
 
@@ -412,8 +451,24 @@ class CollisionChecker:
         for kind, dims, pose in parse_shapes(shapes):
             if kind == "plane" and not allow_planes:
                 raise CollisionError("a plane cannot be attached to the robot")
-            elements.append(_Element(make_geometry(kind, dims), pose))
+            elements.append(self._element(make_geometry(kind, dims), pose))
         return elements
+
+    def _element(self, geometry, local):
+        """An element with a collision object of a dropped body when one is spare."""
+        spare = self._spare.get(geometry)
+        return _Element(geometry, local, spare.pop() if spare else None)
+
+    def _drop(self, body):
+        """Keep the collision objects of a body that is gone for the next elements."""
+        if body is None:
+            return
+        if len(self._spare) > _MAX_GEOMETRIES:
+            self._spare.clear()
+        for el in body.elements:
+            spare = self._spare.setdefault(el.geometry, [])
+            if len(spare) < _MAX_SPARE:
+                spare.append(el.obj)
 
     def _check_new_id(self, oid):
         if not isinstance(oid, str) or not oid:
@@ -425,7 +480,8 @@ class CollisionChecker:
         """Add or replace world object `oid` (an attached object of that id is dropped)."""
         self._check_new_id(oid)
         body = _Body(oid, "world", self._elements(shapes), pose=np.eye(4) if pose is None else _pose(pose))
-        self._attached.pop(oid, None)
+        self._drop(self._attached.pop(oid, None))
+        self._drop(self._world.get(oid))
         self._world[oid] = body
         self._place(body)
         self._tables = None
@@ -463,12 +519,16 @@ class CollisionChecker:
 
     def remove_object(self, oid):
         """Remove a world or an attached object."""
-        if self._world.pop(oid, None) is None and self._attached.pop(oid, None) is None:
+        body = self._world.pop(oid, None) or self._attached.pop(oid, None)
+        if body is None:
             raise CollisionError(f"no object '{oid}'")
+        self._drop(body)
         self._tables = None
 
     def clear_objects(self):
         """Remove every world and attached object."""
+        for body in [*self._world.values(), *self._attached.values()]:
+            self._drop(body)
         self._world.clear()
         self._attached.clear()
         self._tables = None
@@ -497,11 +557,12 @@ class CollisionChecker:
             if any(el.geometry.kind == "plane" for el in body.elements):
                 raise CollisionError("a plane cannot be attached to the robot")
             to_link = np.linalg.inv(self.link_poses(q, [link])[link]) @ body.pose
-            elements = [_Element(el.geometry, to_link @ el.local) for el in body.elements]
+            elements = [self._element(el.geometry, to_link @ el.local) for el in body.elements]
         else:
             self._check_new_id(oid)
             elements = self._elements(shapes, allow_planes=False)
-        self._world.pop(oid, None)
+        self._drop(self._world.pop(oid, None))
+        self._drop(self._attached.get(oid))
         self._attached[oid] = _Body(oid, "attached", elements, link=link, touch=touch_links)
         self._tables = None
 
@@ -512,7 +573,8 @@ class CollisionChecker:
             raise CollisionError(f"no attached object '{oid}'")
         body = self._attached.pop(oid)
         pose = self.link_poses(q, [body.link])[body.link]
-        world = _Body(oid, "world", [_Element(el.geometry, el.local) for el in body.elements], pose=pose)
+        world = _Body(oid, "world", [self._element(el.geometry, el.local) for el in body.elements], pose=pose)
+        self._drop(body)
         self._world[oid] = world
         self._place(world)
         self._tables = None

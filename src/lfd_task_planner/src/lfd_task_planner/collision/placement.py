@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import fcl
 import numpy as np
 
-from .checker import _plane_gap, make_geometry
+from .checker import _SCRATCH_LOCK, _plane_gap, make_geometry
 
 PENETRATION_TOLERANCE = 0.001      # m a place may overlap another object (recording noise)
 SUPPORT_GAP = 0.002                # m a place may hover above its support
@@ -30,10 +30,11 @@ def _depth(ga, ta, gb, tb):
         shape, t, plane, tp = (ga, ta, gb, tb) if gb.plane is not None else (gb, tb, ga, ta)
         n = tp[:3, :3] @ plane.plane[0]
         return max(0.0, -_plane_gap(shape, t, n, plane.plane[1] + n @ tp[:3, 3]))
-    oa = fcl.CollisionObject(ga.fcl, fcl.Transform(ta[:3, :3], ta[:3, 3]))
-    ob = fcl.CollisionObject(gb.fcl, fcl.Transform(tb[:3, :3], tb[:3, 3]))
     res = fcl.CollisionResult()
-    if not fcl.collide(oa, ob, fcl.CollisionRequest(num_max_contacts=16, enable_contact=True), res):
+    with _SCRATCH_LOCK:          # the shapes' reusable collision objects (see checker.py)
+        hit = fcl.collide(ga.scratch(0, ta), gb.scratch(1, tb),
+                          fcl.CollisionRequest(num_max_contacts=16, enable_contact=True), res)
+    if not hit:
         return 0.0
     return max((float(c.penetration_depth) for c in res.contacts), default=0.0)
 
