@@ -7,8 +7,10 @@ workspace table: the use case with its stack spot moved over a grid of the table
 yaws, on both cells, with the success rate and, for each failure, its cause as the planner
 names it.
 
+Also the first plan of a fresh process, with and without the start-up warm-up.
+
 Run: source scripts/env.sh && python bench/plan_bench.py [--seeds 20] [--boxes 1,2,5,10,20]
-     [--grid 5] [--yaws 4] [--skip-scaling] [--skip-workspace]
+     [--grid 5] [--yaws 4] [--skip-scaling] [--skip-workspace] [--first-plan-runs 3]
 """
 import re
 import argparse
@@ -225,6 +227,51 @@ def workspace(planners, cells, grid, yaws, budget=10.0, support_dir=None):
         sys.stdout.flush()
 
 
+FIRST_PLAN = """
+import sys, time
+t0 = time.perf_counter()
+from lfd_demo import usecase
+from lfd_task_planner import mtdf
+from lfd_task_planner.task.warm_up import warm_up
+planner = usecase.planner(sys.argv[1])
+t1 = time.perf_counter()
+warmed = warm_up(planner) if sys.argv[2] == "1" else None
+t2 = time.perf_counter()
+objects, origin = usecase.workcell()
+task = mtdf.parse(open(sys.argv[3]).read(), set(objects))
+t3 = time.perf_counter()
+first = planner.plan(task, objects, origin, {}, budget=30)
+t4 = time.perf_counter()
+second = planner.plan(task, objects, origin, {}, budget=30)
+t5 = time.perf_counter()
+print(t1 - t0, t2 - t1, t4 - t3, t5 - t4, first.code, second.code, warmed.planned if warmed else -1)
+"""
+
+
+def first_plans(cells, runs):
+    """The first plan of a fresh process (as a node's first request), with and without the
+    start-up warm-up (task/warm_up.py, what task_planner_node runs before it is ready);
+    numba's kernels come from its on-disk cache (__pycache__) after the first run."""
+    import subprocess
+    print("\n## The first plan after start-up (a fresh process per run; the use case)\n")
+    print("| robot | warm-up | runs | set-up s | warm-up s | first plan s (median) | second plan s | ok |")
+    print("|---|---|---:|---:|---:|---:|---:|---|")
+    for cell in cells:
+        for warm in ("1", "0"):
+            rows = []
+            for _ in range(runs):
+                out = subprocess.run([sys.executable, "-c", FIRST_PLAN, cell, warm,
+                                      str(REPO / "tests/data/usecase_task.mtdf.yaml")],
+                                     capture_output=True, text=True, check=True).stdout.split()
+                rows.append([float(v) for v in out])
+            col = list(zip(*rows))
+            ok = all(c == 1 for c in col[4] + col[5]) and (warm == "0" or all(c == 1 for c in col[6]))
+            print(f"| {cell} | {'yes' if warm == '1' else 'no'} | {runs} | {statistics.median(col[0]):.2f} | "
+                  f"{statistics.median(col[1]):.2f} | {statistics.median(col[2]):.3f} | "
+                  f"{statistics.median(col[3]):.3f} | {'yes' if ok else 'NO'} |")
+            sys.stdout.flush()
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=20)
@@ -235,6 +282,7 @@ def main():
     parser.add_argument("--yaws", type=int, default=4)
     parser.add_argument("--skip-scaling", action="store_true")
     parser.add_argument("--skip-workspace", action="store_true")
+    parser.add_argument("--first-plan-runs", type=int, default=3, help="fresh processes per cell (0: skip)")
     parser.add_argument("--check-meshes", default=None, metavar="DIR",
                         help="re-plan each workspace failure with the support packages' meshes found in DIR "
                              "(e.g. ../shared/ros-industrial) and count those that then succeed")
@@ -248,6 +296,11 @@ def main():
     print(f"- machine: {os.cpu_count()} cores, {cpu}; Python {platform.python_version()}")
     print("- planner: default PlannerConfig (velocity scaling 0.5, 4 rad/s^2), verification on;"
           " each plan starts from the zero configuration\n")
+    load = os.getloadavg()
+    print(f"- load average at the start: {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min)\n")
+    if args.first_plan_runs:
+        first_plans(cells, args.first_plan_runs)
+        print()
     planners = {}
     for cell in cells:
         t0 = time.perf_counter()
@@ -299,3 +352,5 @@ def main():
 
 if __name__ == "__main__":
     main()
+    end = os.getloadavg()
+    print(f"\n- load average at the end: {end[0]:.2f} / {end[1]:.2f} / {end[2]:.2f}")

@@ -218,3 +218,41 @@ def test_warm_up_plans_its_own_task_and_changes_no_answer(name):
     assert [(s.keyframe_index, s.stage) for s in a.trajectory.segments] == \
         [(s.keyframe_index, s.stage) for s in b.trajectory.segments]
     np.testing.assert_allclose(a.trajectory.positions[-1], b.trajectory.positions[-1], atol=1e-9)
+
+
+def test_straight_lines_checked_at_once_fail_where_one_by_one_does():
+    """A straight line whose accept has a batch form answers and reports exactly as one
+    checked configuration by configuration: lines from the use case's grasp poses down
+    into the table and boxes (refused), out of reach (unreachable) and free ones."""
+    from lfd_demo import usecase
+    from lfd_task_planner.task.cartesian import straight_line
+    planner = usecase.planner("gp8")
+    objects, _, _ = _use_case()
+    planner.checker.set_world(objects)
+    valid = planner._valid(planner._open())
+    assert hasattr(valid, "batch")
+
+    def one_by_one(q):
+        return valid(q)
+
+    rng = np.random.default_rng(11)
+    lo, hi = planner.arm.chain.lower, planner.arm.chain.upper
+    kinds = set()
+    for _ in range(60):
+        q = rng.uniform(lo * 0.6, hi * 0.6)
+        if not valid(q):
+            continue
+        target = planner.arm.fk(q, planner.tcp).copy()
+        target[:3, 3] += rng.normal(0.0, 0.25, 3)
+        a, b = {}, {}
+        pa = straight_line(planner.arm, q, target, planner.tcp, accept=valid, report=a)
+        pb = straight_line(planner.arm, q, target, planner.tcp, accept=one_by_one, report=b)
+        assert (pa is None) == (pb is None)
+        if pa is None:
+            assert a["why"] == b["why"] and a["distance"] == b["distance"]
+            np.testing.assert_array_equal(a["q"], b["q"])
+            kinds.add(a["why"])
+        else:
+            np.testing.assert_array_equal(pa, pb)
+            kinds.add("free")
+    assert {"refused", "free"} <= kinds, kinds

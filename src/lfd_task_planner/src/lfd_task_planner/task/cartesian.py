@@ -25,24 +25,39 @@ def straight_line(arm, q_start, t_end, link, step=0.005, max_joint_step=0.15, ac
     None when a step has no IK answer near the previous one, jumps more than
     max_joint_step (rad) on a joint, or `accept(q)` refuses a configuration. With a dict
     `report`, a failure leaves there why ("unreachable", "jump" or "refused"), the
-    configuration at fault ("q") and how far along the line it was ("distance", m)."""
+    configuration at fault ("q") and how far along the line it was ("distance", m).
+    An `accept` with a `batch` attribute (configurations (N, dof) -> bool array, the same
+    answers) is asked once for the whole line: the first refused configuration is still
+    the one reported, before any IK failure further on."""
     q_start = np.asarray(q_start, dtype=float)
     poses = interpolate_poses(arm.fk(q_start, link), t_end, step)
     path = [q_start]
+    batch = getattr(accept, "batch", None)
 
-    def fail(why, q):
+    def fail(why, q, t):
         if report is not None:
             report.update(why=why, q=q, distance=float(np.linalg.norm(t[:3, 3] - poses[0][:3, 3])))
         return None
 
+    failure = None
     for t in poses[1:]:
         sols = arm.ik(t, link=link, seed=path[-1])
         if not sols:
-            return fail("unreachable", path[-1])
+            failure = ("unreachable", path[-1], t)
+            break
         q = sols[0]
         if np.abs(q - path[-1]).max() > max_joint_step:
-            return fail("jump", q)
-        if accept is not None and not accept(q):
-            return fail("refused", q)
+            failure = ("jump", q, t)
+            break
+        if accept is not None and batch is None and not accept(q):
+            failure = ("refused", q, t)
+            break
         path.append(q)
+    if batch is not None and len(path) > 1:
+        ok = np.asarray(batch(np.array(path[1:])), bool)
+        if not ok.all():
+            i = int(np.argmin(ok))
+            return fail("refused", path[1 + i], poses[1 + i])
+    if failure is not None:
+        return fail(*failure)
     return np.array(path)

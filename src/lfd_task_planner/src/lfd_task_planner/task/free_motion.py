@@ -21,12 +21,11 @@ def _quiet_ompl():
 def densify(path, max_step):
     """Insert joint-space points so no joint moves more than max_step between neighbours."""
     path = np.asarray(path, dtype=float)
-    out = [path[0]]
+    out = [path[:1]]
     for a, b in zip(path[:-1], path[1:]):
         n = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
-        for k in range(1, n + 1):
-            out.append(a + (b - a) * (k / n))
-    return np.array(out)
+        out.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.concatenate(out)
 
 
 def segment_free(a, b, is_valid, max_step, valid_batch=None):

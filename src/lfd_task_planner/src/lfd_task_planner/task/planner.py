@@ -154,6 +154,7 @@ class TaskPlanner:
         """Validity callable over arm configurations with the fingers fixed."""
         def check(q):
             return not self.checker.in_collision(self._state(q, fingers), allowed=allowed)
+        check.batch = self._valid_batch(fingers, allowed)     # the same answers, many at once
         return check
 
     def _valid_batch(self, fingers, allowed=()):
