@@ -50,6 +50,26 @@ def ros_master(tmp_path_factory):
                 os.environ[k] = v
 
 
+BASE_PACKAGE_PATH = os.environ.get("ROS_PACKAGE_PATH")      # before any test module was imported
+
+
+def _set_package_path(value):
+    if value is None:
+        os.environ.pop("ROS_PACKAGE_PATH", None)
+    else:
+        os.environ["ROS_PACKAGE_PATH"] = value
+
+
+@pytest.fixture(autouse=True, scope="module")
+def package_path_of_the_environment():
+    """Each test module starts with ROS_PACKAGE_PATH as the environment gave it (what another
+    module added, e.g. ../shared's support packages, would change what a twin draws or a
+    lookup finds), and what it adds is taken away after it."""
+    _set_package_path(BASE_PACKAGE_PATH)
+    yield
+    _set_package_path(BASE_PACKAGE_PATH)
+
+
 @pytest.fixture(scope="session")
 def rospy_client(ros_master):
     """This test process as a rospy node (init_node may run only once per process)."""

@@ -153,7 +153,8 @@ def test_plan_mtdf_shows_the_scene_servers_error(rosrun, rospy_client, gp8_param
                            "0.309", "0.534", "-0.001"], capture_output=True, text=True, timeout=120,
                           env={**__import__("os").environ, **ros_master.env()})
     assert proc.returncode == 1
-    line = proc.stdout.strip().splitlines()[0]
+    assert "task origin 0.309 0.534 -0.001" in proc.stdout      # plan_mtdf says where the origin came from
+    line = next((ln for ln in proc.stdout.splitlines() if "error_code" in ln), proc.stdout)
     assert "unavailable" not in line, line
     assert "BOX needs 3 dimensions" in line and str(bad) in line and "stopped" in line, line
     assert re.search(r"error_code: -25 ", line)

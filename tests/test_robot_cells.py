@@ -44,8 +44,10 @@ def _ros_package_path():
     return os.pathsep.join(out)
 
 
-# Subprocesses (xacro resolves $(find ...) through rospkg) inherit this.
-os.environ["ROS_PACKAGE_PATH"] = _ros_package_path()
+@pytest.fixture(autouse=True, scope="module")
+def cells_on_the_package_path():
+    """Subprocesses (xacro resolves $(find ...) through rospkg) inherit this (conftest restores it)."""
+    os.environ["ROS_PACKAGE_PATH"] = _ros_package_path()
 
 
 # --------------------------------------------------------------------------
