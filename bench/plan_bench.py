@@ -244,7 +244,7 @@ first = planner.plan(task, objects, origin, {}, budget=30)
 t4 = time.perf_counter()
 second = planner.plan(task, objects, origin, {}, budget=30)
 t5 = time.perf_counter()
-print(t1 - t0, t2 - t1, t4 - t3, t5 - t4, first.code, second.code, warmed.planned if warmed else -1)
+print(t1 - t0, t2 - t1, t4 - t3, t5 - t4, first.code, second.code, int(warmed.planned) if warmed else -1)
 """
 
 
