@@ -147,8 +147,11 @@ def test_plan_mtdf_takes_the_scene_servers_task_origin(cells, env, ros_master, r
     for key, value in files.parameters().items():
         rospy_client.set_param(f"/akr6/{key}", value)
     node_env = dict(env, **ros_master.env())
-    rosrun("lfd_scene_sync", "scene_server_node", "__ns:=/akr6", f"_scene_file:={SCENE}", env=node_env)
-    rosrun("lfd_task_planner", "task_planner_node", "__ns:=/akr6", f"_grasp_data:={files.grasp_data}", env=node_env)
+    scene = rosrun("lfd_scene_sync", "scene_server_node", "__ns:=/akr6", f"_scene_file:={SCENE}", env=node_env)
+    planner = rosrun("lfd_task_planner", "task_planner_node", "__ns:=/akr6", f"_grasp_data:={files.grasp_data}",
+                     env=node_env)
+    scene.wait_for_service("/akr6/get_planning_scene", timeout=120)       # its ~scene_file is known then
+    planner.wait_for_service("/akr6/compute_motion_plan_from_task", timeout=180)
     proc = run(["rosrun", "lfd_task_planner", "plan_mtdf", TASK, "--ns", "/akr6", "--time", "30"], node_env)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "task origin 0.309 0.534 -0.001 0 0 0 1 (the task_origin of" in proc.stdout
