@@ -8,6 +8,7 @@ import subprocess
 import time
 
 import numpy as np
+import pytest
 from polling import wait_for
 
 from lfd_demo.processes import free_port
@@ -85,18 +86,22 @@ def test_abb_estop_inside_a_split_download_stops_the_rest(control_server, rosrun
         sub.unregister()
 
 
-def test_motoros_replacing_a_moving_trajectory(control_server, rosrun, rospy_client):
-    """A new trajectory from where joint_states showed the robot, sent while it moves: STOP_MOTION,
-    standstill, then the new one from where MotoROS stopped (it used to be refused 3011)."""
-    ns = "/vc_moto"
-    load_controller_config(rospy_client, ns, "gp8")
+@pytest.mark.parametrize("cell,protocol,period", [("gp8", "motoros", "0.01"), ("irb1600", "abb_rapid", "0.02")])
+def test_replacing_a_moving_trajectory(control_server, rosrun, rospy_client, cell, protocol, period):
+    """A new trajectory from where joint_states showed the robot, sent while it moves: stop,
+    standstill, then the new one from where the controller stopped (MotoROS used to refuse it
+    3011; RAPID got its first point with a \\T of 0: a full-speed reversal)."""
+    ns = f"/vc_{protocol}"
+    load_controller_config(rospy_client, ns, cell)
     rospy_client.set_param(f"{ns}/controller_joint_names", CONTROLLER_JOINTS)
-    _, mp, sp = sim_controller(rosrun, ns, "motoros", "_state_period:=0.01")
-    r = control_server(ns, "_backend:=simple_message", f"_motion_port:={mp}", f"_state_port:={sp}", "_rate:=100")
+    _, mp, sp = sim_controller(rosrun, ns, protocol, f"_state_period:={period}")
+    r = control_server(ns, "_backend:=simple_message", f"_protocol:={protocol}", f"_motion_port:={mp}",
+                       f"_state_port:={sp}", "_rate:=100")
     r.wait_states()
-    out = subprocess.run(["rosservice", "call", f"{ns}/robot_enable"], capture_output=True, text=True,
-                         timeout=30, env=os.environ)
-    assert "success: True" in out.stdout, out.stdout + out.stderr
+    if protocol == "motoros":
+        out = subprocess.run(["rosservice", "call", f"{ns}/robot_enable"], capture_output=True, text=True,
+                             timeout=30, env=os.environ)
+        assert "success: True" in out.stdout, out.stdout + out.stderr
     t, pos = ramp(r.position(), 0.6, 3.0, 61)
     assert r.send(JOINTS, t, pos) == Code.SUCCESS
     assert wait_for(lambda: r.position()[0] > pos[0, 0] + 0.1, 3.0)

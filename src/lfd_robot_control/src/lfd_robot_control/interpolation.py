@@ -54,3 +54,16 @@ class Sampler:
         d00, d10, d01, d11 = (6 * s2 - 6 * s) / h, 3 * s2 - 4 * s + 1, (6 * s - 6 * s2) / h, 3 * s2 - 2 * s
         vel = d00 * p0 + d10 * v0 + d01 * p1 + d11 * v1
         return pos, vel
+
+
+def from_current(times, positions, velocities, current):
+    """(times, positions, velocities) of a trajectory whose first point has a time > 0, with
+    the robot's current position at rest prepended at time 0 (the move to the first point
+    starts where the robot stands); unchanged when the first time is 0."""
+    if times[0] <= 0:
+        return times, positions, velocities
+    times = np.concatenate([[0.0], times])
+    positions = np.vstack([current, positions])
+    if velocities is not None:
+        velocities = np.vstack([np.zeros(len(current)), velocities])
+    return times, positions, velocities

@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from .backend import MODE_AUTO, TRI_FALSE, TRI_TRUE, Backend, RobotState, RobotStatus
-from .interpolation import Sampler
+from .interpolation import Sampler, from_current
 
 
 class SimulatedBackend(Backend):
@@ -45,12 +45,8 @@ class SimulatedBackend(Backend):
             now = self.clock()
             self._advance(now)
             times, pos, vel = trajectory.times, trajectory.positions, trajectory.velocities
-            if times[0] > 0:
-                # move from where the robot is (at rest: the server stops before starting)
-                times = np.concatenate([[0.0], times])
-                pos = np.vstack([self._pos, pos])
-                if vel is not None:
-                    vel = np.vstack([np.zeros(len(self._pos)), vel])
+            # move from where the robot is (at rest: the server stops before starting)
+            times, pos, vel = from_current(times, pos, vel, self._pos)
             self._run = (Sampler(times, pos, vel), now)
 
     def stop(self):

@@ -35,7 +35,7 @@ import time
 import numpy as np
 
 from ..backend import TRI_TRUE, Backend, BackendError, RobotState, RobotStatus
-from ..interpolation import Sampler
+from ..interpolation import Sampler, from_current
 from . import message as rsi
 
 log = logging.getLogger("lfd_robot_control.kuka_rsi.client")
@@ -49,12 +49,7 @@ SWITCH_INTERVAL = 0.0005         # s: the longest another Python thread may hold
 class _Run:
     def __init__(self, trajectory, current):
         times, pos, vel = trajectory.times, trajectory.positions, trajectory.velocities
-        if times[0] > 0:
-            times = np.concatenate([[0.0], times])
-            pos = np.vstack([current, pos])
-            if vel is not None:
-                vel = np.vstack([np.zeros(len(current)), vel])
-        self.sampler = Sampler(times, pos, vel)
+        self.sampler = Sampler(*from_current(times, pos, vel, current))
         self.t0 = None                   # clock time of trajectory time 0 (the first datagram after start)
         self.started = threading.Event()
         self.late_at_start = None

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..ros_industrial import message as sm
 from . import message as mm
+from ..interpolation import from_current
 from ..ros_industrial.streaming import ERROR_BUSY_TIMEOUT, ERROR_NO_REPLY, SimpleMessageBackend, _Stream
 
 VALID = sm.VALID_TIME | sm.VALID_POSITION | sm.VALID_VELOCITY
@@ -71,10 +72,7 @@ class MotomanStream(_Stream):
         vel = trajectory.velocities
         if vel is None:
             vel = finite_difference_velocities(times, pos)
-        if times[0] > 0:
-            times = np.concatenate([[0.0], times])
-            pos = np.vstack([current, pos])
-            vel = np.vstack([np.zeros(len(current)), vel])
+        times, pos, vel = from_current(times, pos, vel, current)
         times = whole_milliseconds(times)
         self.times, self.pos, self.vel = times, pos, vel
         self.n = len(times)

@@ -51,7 +51,7 @@ import numpy as np
 from . import message as sm
 from ..backend import Backend, BackendError, RobotState, RobotStatus
 from .connection import Connection, ConnectionClosed
-from ..interpolation import Sampler
+from ..interpolation import Sampler, from_current
 
 log = logging.getLogger("lfd_robot_control.ros_industrial.streaming")
 
@@ -80,12 +80,7 @@ class _Stream:
         self.started = threading.Event()    # set when the first point was accepted, or on failure
         self.error = None               # why the trajectory never started
         times, pos, vel = trajectory.times, trajectory.positions, trajectory.velocities
-        if times[0] > 0:
-            times = np.concatenate([[0.0], times])
-            pos = np.vstack([current, pos])
-            if vel is not None:
-                vel = np.vstack([np.zeros(len(current)), vel])
-        self.sampler = Sampler(times, pos, vel)
+        self.sampler = Sampler(*from_current(times, pos, vel, current))
         slots = backend.slot_index
         ctrl = [i for i in slots if i is not None]
         vmax = backend.joints.vmax
