@@ -323,8 +323,18 @@ class Page:
         return self.twin("keyframes")[-1]
 
     def click(self, element_id):
-        r = self.js("const r = document.getElementById(arguments[0]).getBoundingClientRect(); "
-                    "return {x: r.left + r.width / 2, y: r.top + r.height / 2}", element_id)
+        """Click the element as a person would: where it is on screen, once it stands still
+        there and nothing covers it (a list filling in above it moves it)."""
+        seen = []
+
+        def still():
+            seen.append(self.js(
+                "const el = document.getElementById(arguments[0]); const r = el.getBoundingClientRect();"
+                "const x = r.left + r.width / 2, y = r.top + r.height / 2; const at = document.elementFromPoint(x, y);"
+                "return {x: x, y: y, hit: !!at && (at === el || el.contains(at))}", element_id))
+            return len(seen) > 1 and seen[-1]["hit"] and seen[-1] == seen[-2]
+        self.wait(still, 10, f"#{element_id} did not stand still uncovered on the page")
+        r = seen[-1]
         self.mouse("mouseMoved", r["x"], r["y"])
         self.mouse("mousePressed", r["x"], r["y"])
         self.mouse("mouseReleased", r["x"], r["y"])
@@ -443,6 +453,10 @@ def test_a_failed_plan_shows_the_message_at_its_keyframe(twin, browser):
     page.click("undo")
     page.wait(lambda: len(page.twin("keyframes")) == 0 and page.twin("held") is None, 10, "undo")
     page.move_box("blue_box", (0.02, 0.0))                       # into the robot's base
+    # the verdict arrives after the keyframe, in one line: nothing below it (Plan) moves
+    page.wait(lambda: page.js("return !document.querySelector('#keyframes .kf-check.pending')"), 30, "no verdict")
+    heights = page.js("return [...document.querySelectorAll('#keyframes .kf-check')].map((e) => e.getBoundingClientRect().height)")
+    assert heights and max(heights) < 1.6 * 12 * 1.35, heights
     page.click("plan")
     page.wait(lambda: page.twin("plan.state") not in ("idle", "planning"), 90, "no answer from the planner")
     plan = page.twin("plan")

@@ -412,6 +412,7 @@ function showCheck(v) {
   if (!el) return;
   el.className = `kf-check ${v.state}`;
   el.textContent = '';
+  el.title = v.text;                                 // the whole verdict, if the line cuts it
   const mark = { ok: '✓ ', problem: '✗ ', unchecked: '? ' }[v.state] || '';
   if (v.detail && v.state !== 'ok') {
     const d = document.createElement('details');
