@@ -186,7 +186,7 @@ class AbbController(SimServer):
 
     def __init__(self, n_joints=6, host="127.0.0.1", motion_port=11000, state_port=11002,
                  initial=None, max_points=MAX_TRAJ_LENGTH, max_speed=3.0, state_period=0.1,
-                 logger=None, clock=time.monotonic):
+                 logger=None, clock=time.monotonic, record=None):
         if not 1 <= int(n_joints) <= ROBOT_AXES:
             raise ValueError(f"n_joints must be 1..{ROBOT_AXES} (robot axes; no external axes)")
         super().__init__(host, {"motion": motion_port, "state": state_port})
@@ -216,6 +216,7 @@ class AbbController(SimServer):
         self.replies = 0
         self.status_override = {}
         self._conns = {}
+        self.record_to(record)
 
     # life cycle ---------------------------------------------------------------------------
     def start(self):
@@ -240,6 +241,13 @@ class AbbController(SimServer):
     def motion_error(self, errno=MOTION_ERRNO):
         with self._lock:
             self._task.fail(self.clock(), errno, "injected")
+
+    def stop_unreported(self):
+        """The robot stops and the path is cleared while STATUS stays clean: a stop this state
+        server does not report (an operator's program stop, say); only the position shows it."""
+        with self._lock:
+            self._task.stop(self.clock())
+        self.log.warning("motion stopped, path cleared; STATUS does not say so")
 
     def set_estop(self, on):
         with self._lock:
@@ -331,6 +339,7 @@ class AbbController(SimServer):
                    "joints": [float(v) for v in pt.joints[:self.n]], "velocity": pt.velocity,
                    "duration": pt.duration}
             self.received.append(rec)
+            self.write_record(rec)
             self._sequence(conn, rec, now)
         if frame.comm_type == sm.SERVICE_REQUEST:
             conn.send(self._reply)

@@ -1,6 +1,8 @@
 """What every simulated controller shares: a listening socket per port kind (bound to the
-given host, 127.0.0.1 by default; port 0 = any free port, read back), its threads, and a
-close() that stops listening at once, closes the open connections and joins the threads."""
+given host, 127.0.0.1 by default; port 0 = any free port, read back), its threads, a record
+of what it received (JSON lines, for tests through the nodes), and a close() that stops
+listening at once, closes the open connections and joins the threads."""
+import json
 import signal
 import socket
 import sys
@@ -16,6 +18,17 @@ class SimServer:
         self._listeners = {}
         self._threads = []
         self._stop = threading.Event()
+        self._record_file = None
+        self._record_lock = threading.Lock()
+
+    def record_to(self, path):
+        """Append every message write_record() is given to `path` as one JSON line (None: off)."""
+        self._record_file = open(path, "a", buffering=1) if path else None
+
+    def write_record(self, rec):
+        if self._record_file is not None:
+            with self._record_lock:
+                self._record_file.write(json.dumps(rec, default=list) + "\n")
 
     def _listen(self):
         """Bind every port kind; the actual ports replace the 0s."""
@@ -54,6 +67,10 @@ class SimServer:
             c.close()
         for t in self._threads:
             t.join(timeout=2.0)
+        if self._record_file is not None:
+            with self._record_lock:
+                self._record_file.close()
+                self._record_file = None
 
     def wait(self):
         while not self._stop.wait(0.5):

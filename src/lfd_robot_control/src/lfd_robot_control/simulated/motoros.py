@@ -177,7 +177,7 @@ class MotorosController(MotorosIo, SimServer):
     def __init__(self, n_joints=6, n_groups=1, host="127.0.0.1", motion_port=mm.MOTION_PORT,
                  state_port=mm.STATE_PORT, io_port=mm.IO_PORT, byte_order="little", initial=None,
                  pulses_per_rad=1e5, max_speed=3.0, interpolation_period=0.004, queue_size=200,
-                 state_period=0.025, servo_on_delay=0.05, logger=None, clock=time.monotonic):
+                 state_period=0.025, servo_on_delay=0.05, logger=None, clock=time.monotonic, record=None):
         if not 1 <= int(n_joints) <= MAX_AXES:
             raise ValueError(f"n_joints must be 1..{MAX_AXES} (MotoPlus axes per group)")
         if not 1 <= int(n_groups) <= mm.MAX_GROUPS:
@@ -214,6 +214,7 @@ class MotorosController(MotorosIo, SimServer):
         self.received = []
         self.replies = []
         self.underruns = 0
+        self.record_to(record)
         # networking
         self._motion = None                      # _Session
         self._io = None                          # _Session
@@ -489,6 +490,7 @@ class MotorosController(MotorosIo, SimServer):
         with self._lock:
             rec["reply"] = out.result
             self.received.append(rec)
+        self.write_record(rec)
         return out
 
     def _dispatch_motion(self, session, frame):

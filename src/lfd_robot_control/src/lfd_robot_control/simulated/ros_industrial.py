@@ -24,7 +24,6 @@ Run: python -m lfd_robot_control.simulated.ros_industrial [--motion-port 11000] 
 """
 import argparse
 import collections
-import json
 import logging
 import math
 import select
@@ -129,8 +128,7 @@ class SimController(SimServer):
             raise ValueError(f"{len(init)} initial positions for {n_joints} joints")
         self.motion = MotionQueue(init, max_speed)
         self.received = []                      # dicts, one per JOINT_TRAJ_PT
-        self._record_file = open(record, "a", buffering=1) if record else None
-        self._record_lock = threading.Lock()
+        self.record_to(record)
         self._motion_conn = None
         self._motion_lock = threading.Lock()
         self._conn_count = 0
@@ -152,11 +150,6 @@ class SimController(SimServer):
     def _open_connections(self):
         with self._motion_lock:
             return [] if self._motion_conn is None else [self._motion_conn]
-
-    def close(self):
-        super().close()
-        if self._record_file:
-            self._record_file.close()
 
     # accepting ----------------------------------------------------------------------------
     def _accept_loop(self, kind):
@@ -190,10 +183,8 @@ class SimController(SimServer):
         rec = {"t": time.time(), "conn": conn_id, "comm_type": comm_type, "sequence": pt.sequence,
                "joints": [float(v) for v in pt.joints[:self.n]], "velocity": pt.velocity,
                "duration": pt.duration}
-        with self._record_lock:
-            self.received.append(rec)
-            if self._record_file:
-                self._record_file.write(json.dumps(rec) + "\n")
+        self.received.append(rec)
+        self.write_record(rec)
 
     def _ok(self, frame, code=sm.SUCCESS):
         return self.codec.reply(frame, code, b"" if self.header_only else None)
