@@ -97,8 +97,10 @@ def test_replacing_a_moving_trajectory(control_server, rosrun, rospy_client, cel
     load_controller_config(rospy_client, ns, cell)
     rospy_client.set_param(f"{ns}/controller_joint_names", CONTROLLER_JOINTS)
     _, mp, sp = sim_controller(rosrun, ns, protocol, f"_state_period:={period}")
+    # ~start_tolerance 0.1 rad: the caller's stale view (0.004 rad and however long this
+    # machine takes to send) stays accepted; the gap at the stop is what the controller checks
     r = control_server(ns, "_backend:=simple_message", f"_protocol:={protocol}", f"_motion_port:={mp}",
-                       f"_state_port:={sp}", "_rate:=100")
+                       f"_state_port:={sp}", "_rate:=100", "_start_tolerance:=0.1")
     r.wait_states()
     if protocol == "motoros":
         out = subprocess.run(["rosservice", "call", f"{ns}/robot_enable"], capture_output=True, text=True,

@@ -116,6 +116,10 @@ def test_a_replacing_trajectory_starts_where_the_robot_stopped(closing, joints, 
     else:
         ctl = motoros(closing)
         b, server = moto_backend(closing, joints, ctl)
+    # the caller's view is stale by however long this machine takes between reading and
+    # sending: a start tolerance of 0.1 rad (500 ms at this speed) keeps the test on the
+    # replacement, not on the load; the gap at the stop is what RAPID and MotoROS check
+    server.start_tolerance = 0.1
     t, pos = ramp(b.state().positions, 0.6, 3.0, 61)
     assert run(server, joints, t, pos).ok
     assert wait_for(lambda: b.state().positions[0] > pos[0, 0] + 0.1, 3.0)

@@ -5,9 +5,13 @@ the simulated controllers."""
 import os
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("controller", ["simulated", "simple_message"])
@@ -36,6 +40,17 @@ def test_demo_end_to_end(tmp_path, controller):
             assert (report / f"{robot}_{name}").stat().st_size > 1000 or name == "summary.json", name
         executed = yaml.safe_load((report / f"{robot}_executed_joint_states.yaml").read_text())
         assert len(executed["points"]) > 100
+        # the cell's joint_limits.yaml is in effect (loaded into robot_description_planning):
+        # the arm accelerates beyond the 4 rad/s^2 a planner without it assumes, within the file
+        planned = yaml.safe_load((report / f"{robot}_planned_trajectory.yaml").read_text())
+        limits = yaml.safe_load((REPO / f"robots/{robot}/config/joint_limits.yaml").read_text())["joint_limits"]
+        t = np.array([p["time_from_start"] for p in planned["points"]])
+        v = np.array([p["velocities"] for p in planned["points"]])
+        acc = np.abs(np.diff(v, axis=0) / np.diff(t)[:, None]).max(axis=0)
+        arm = [i for i, n in enumerate(planned["joint_names"]) if n in limits]
+        assert max(acc[i] for i in arm) > 4.5, acc
+        for i in arm:
+            assert acc[i] <= 1.05 * limits[planned["joint_names"][i]]["max_acceleration"], (planned["joint_names"][i], acc)
     # the native programs, checked before they were written (a syntax and target check of
     # each format is in test_export_program.py)
     jbi = (report / "gp8.JBI").read_text()

@@ -176,6 +176,14 @@ def test_cell_folder(cells, name):
     assert controller["joint_convention"]["source"] and "joint convention from " in printed
     names = yaml.safe_load(files.joint_names.read_text())["controller_joint_names"]
     assert names == robot.model.chain("base_link", "tool0").joint_names
+    # the arm's limits in MoveIt's joint_limits.yaml: the URDF's speeds, accelerations marked as placeholders
+    from lfd_task_planner.task.joint_limits import read_joint_limits
+    limits = read_joint_limits(folder / "config/joint_limits.yaml")
+    assert list(limits) == names
+    for j, lim in limits.items():
+        assert lim.max_velocity == pytest.approx(robot.model.joints[j].velocity, abs=1e-6)
+        assert lim.max_acceleration == pytest.approx(robot.model.joints[j].velocity / 0.5, abs=1e-5)
+    assert "placeholder" in yaml.safe_load((folder / "config/joint_limits.yaml").read_text())["source"]["acceleration"]
     grasp = yaml.safe_load(files.grasp_data.read_text())
     assert grasp["hand"]["eef_parent_link"] == "tool0" and grasp["hand"]["tcp_link"] == "tcp"
     assert (folder / "package.xml").is_file()

@@ -246,7 +246,10 @@ def test_the_cells_joint_limits_time_the_plan(cell_nodes, rospy_client, rosrun, 
     limits = yaml.safe_load((REPO / "robots/gp8/config/joint_limits.yaml").read_text())
     rospy_client.set_param("/gp8/robot_description_planning", limits)
     try:
-        _, plan, _ = cell_nodes("gp8")
+        planner, plan, _ = cell_nodes("gp8")
+        j1 = limits["joint_limits"]["joint_1_s"]
+        assert (f"joint limits from /gp8/robot_description_planning: 6 joints (joint_1_s {j1['max_velocity']:g} "
+                f"rad/s, {j1['max_acceleration']:g} rad/s^2;") in planner.log_text(), planner.log_text()
         res = plan(TASK_TEXT, origin_msg(), 30.0)
         assert res.error_code.val == MoveItErrorCodes.SUCCESS, res.message
         names = res.trajectory.joint_names

@@ -20,16 +20,22 @@ def cell_files(ref):
 
 def make_planner(files, velocity_scaling=0.5):
     """(TaskPlanner, start) for a cell: the arm group of its SRDF (base -> the cell's tip;
-    base_link -> tool0 without one), its grasp data, and its default start (the SRDF's home)."""
+    base_link -> tool0 without one), its grasp data, its joint_limits.yaml where it has one,
+    and its default start (the SRDF's home)."""
     from lfd_task_planner.description import cell
     from lfd_task_planner.kinematics import ArmKinematics
     from lfd_task_planner.task import PlannerConfig, TaskPlanner
     from lfd_task_planner.task.grasps import GraspData
 
+    from lfd_task_planner.task.joint_limits import read_joint_limits
+
     robot, grasp_text = files.load()
     base, tip = robot.groups.get("manipulator", ("base_link", "tool0"))
+    # each arm with its own limits (the cell's joint_limits.yaml), not one made-up acceleration
+    limits_file = files.config / "joint_limits.yaml"
+    limits = read_joint_limits(limits_file) if limits_file.is_file() else None
     planner = TaskPlanner(robot.model, ArmKinematics(robot.model, base, tip), GraspData.from_yaml(grasp_text),
-                          robot.disabled_pairs, PlannerConfig(velocity_scaling=velocity_scaling))
+                          robot.disabled_pairs, PlannerConfig(velocity_scaling=velocity_scaling, joint_limits=limits))
     return planner, cell.default_start(robot)
 
 

@@ -87,6 +87,9 @@ class Cell:
         for yaml_file in ("joint_names.yaml", "controller.yaml"):
             for key, value in yaml.safe_load((config / yaml_file).read_text()).items():
                 rospy.set_param(f"{self.ns}/{key}", value)
+        if (config / "joint_limits.yaml").exists():       # where MoveIt loads it; the planner reads it there
+            rospy.set_param(f"{self.ns}/robot_description_planning",
+                            yaml.safe_load((config / "joint_limits.yaml").read_text()))
         self.protocol = rospy.get_param(f"{self.ns}/controller_protocol")
         ns = f"__ns:={self.ns}"
         tf = ["/tf:=" + self.ns + "/tf", "/tf_static:=" + self.ns + "/tf_static"]

@@ -9,6 +9,8 @@
       out/config/controller.yaml   controller_protocol from the vendor, and the joint
                                    convention (controller axes vs URDF joints) with its source
       out/config/grasp_data.yaml   the gripper's grasp data, eef_parent_link = the mount
+      out/config/joint_limits.yaml the arm's velocity limits (the URDF's) and placeholder
+                                   accelerations, in MoveIt's convention, each with its source
       out/package.xml              when out is not inside a ROS package: the cell is then
                                    the package NAME_cell (package://NAME_cell/...)
 
@@ -800,6 +802,14 @@ def write_cell(source, name, out, base="base_link", tip="tool0", gripper="lfd_tw
         report.notes.append(f"joint convention is {how}")
     files = {config_dir / "joint_names.yaml": joint_names_text(name, arm, names, origin),
              config_dir / "controller.yaml": controller_text(name, arm, protocol, controller is not None, conv, how)}
+    from ..task.joint_limits import joint_limits_document
+    limited = [j for j in chain if math.isfinite(float(model.joints[j].velocity)) and float(model.joints[j].velocity) > 0]
+    if limited:
+        files[config_dir / "joint_limits.yaml"] = joint_limits_document(
+            model, limited, {"velocity": f"the URDF limits of {arm.reference or arm.source.name}"})
+    if len(limited) < len(chain):
+        report.notes.append("joint_limits.yaml: no velocity limit in the URDF for "
+                            + ", ".join(j for j in chain if j not in limited) + " (the planner assumes a slow default)")
     vendor = arm.vendor[1] if arm.vendor else None
     files[config_dir / "export.yaml"] = export_text(name, vendor, "tool0" if "tool0" in model.links else tip)
     grasp = grasp_data_text(name, gripper, base, tip, grasp_data)

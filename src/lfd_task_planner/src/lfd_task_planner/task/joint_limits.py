@@ -155,7 +155,8 @@ def joint_limits_document(model, joints, source, accelerations=None,
         if not math.isfinite(v) or v <= 0:
             raise JointLimitsError(f"joint '{j}': the URDF gives no velocity limit; give one")
         a = accelerations.get(j, estimated_acceleration(v, time_to_max_velocity))
-        doc["joint_limits"][j] = {"has_velocity_limits": True, "max_velocity": round(v, 6),
+        # 6 decimals, rounded down: never above the URDF's limit (the control server's)
+        doc["joint_limits"][j] = {"has_velocity_limits": True, "max_velocity": math.floor(v * 1e6) / 1e6,
                                   "has_acceleration_limits": True, "max_acceleration": round(float(a), 6),
                                   "has_jerk_limits": False, "max_jerk": 0}
     return "\n".join(lines) + "\n" + yaml.safe_dump(doc, sort_keys=False, width=100000)
