@@ -105,7 +105,8 @@ def test_a_corner_of_a_free_motion_is_rounded_tangentially_and_straight_stages_a
     # the path stays continuous, and turns gently everywhere (no corner left)
     d = np.diff(pts, axis=0)
     assert np.linalg.norm(d, axis=1).max() <= 0.051
-    turns = [blending._turn(a, b) for a, b in zip(d[:-1], d[1:])]
+    n = np.linalg.norm(d, axis=1)
+    turns = np.arccos(np.clip(np.sum(d[:-1] * d[1:], axis=1) / (n[:-1] * n[1:]), -1.0, 1.0))
     assert max(turns) < 0.35
     # the rounded corner keeps within the blend's reach of the vertex
     assert np.linalg.norm(pts - [1.0, 0.0, 0.0], axis=1).min() > 0.01

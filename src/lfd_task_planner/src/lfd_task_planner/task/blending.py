@@ -20,6 +20,7 @@ joint's minimum time for its travel) and the time spent standing.
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from . import timing
 from .trajectory import TrajectoryBuilder
@@ -64,11 +65,13 @@ def _concat(paths):
     return np.array(pts), np.array(labels)
 
 
-def _turn(a, b):
-    na, nb = np.linalg.norm(a), np.linalg.norm(b)
-    if na == 0 or nb == 0:
-        return 0.0
-    return float(np.arccos(np.clip(np.dot(a, b) / (na * nb), -1.0, 1.0)))
+def _turns(d, lengths):
+    """_turn between each pair of consecutive segments d[i], d[i + 1], all at once."""
+    den = lengths[:-1] * lengths[1:]
+    dot = np.einsum("ij,ij->i", d[:-1], d[1:])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.where(den > 0, dot / np.where(den > 0, den, 1.0), 1.0)
+    return np.arccos(np.clip(c, -1.0, 1.0))
 
 
 def _point_at(pts, arc, s):
@@ -102,10 +105,12 @@ def section_path(stages, paths, blend=True, max_blend=0.5, corner_turn=0.02, max
     d = np.diff(pts, axis=0)
     seg_len = np.linalg.norm(d, axis=1)
     arc = np.concatenate([[0.0], np.cumsum(seg_len)])
-    straight_seg = np.array([is_straight(stages[labels[k + 1]]) for k in range(n - 1)])
+    straight_piece = np.array([is_straight(st) for st in stages])
+    straight_seg = straight_piece[labels[1:]]
+    turns = _turns(d, seg_len)
     corners, stops = [], []
     for i in range(1, n - 1):
-        th = _turn(d[i - 1], d[i])
+        th = turns[i - 1]
         free_in, free_out = not straight_seg[i - 1], not straight_seg[i]
         if not (free_in or free_out):
             if th > max_turn:
@@ -381,15 +386,28 @@ class Program:
         return b.build(), events, where
 
 
-def _nearest_path_points(path, q):
-    """For each sample, the index of the nearest point of the path (in order, a local search)."""
-    out = np.zeros(len(q), dtype=int)
+@njit(cache=True)
+def _nearest_path_points_kernel(path, q):
+    out = np.zeros(q.shape[0], dtype=np.int64)
     j = 0
-    for i, x in enumerate(q):
-        lo, hi = max(0, j - 2), min(len(path), j + 40)
-        j = lo + int(np.argmin(np.linalg.norm(path[lo:hi] - x, axis=1)))
+    for i in range(q.shape[0]):
+        lo, hi = max(0, j - 2), min(path.shape[0], j + 40)
+        best, arg = np.inf, lo
+        for m in range(lo, hi):
+            d = 0.0
+            for c in range(q.shape[1]):
+                d += (path[m, c] - q[i, c]) ** 2
+            if d < best:
+                best, arg = d, m
+        j = arg
         out[i] = j
     return out
+
+
+def _nearest_path_points(path, q):
+    """For each sample, the index of the nearest point of the path (in order, a local search)."""
+    return _nearest_path_points_kernel(np.ascontiguousarray(path, dtype=np.float64),
+                                       np.ascontiguousarray(q, dtype=np.float64))
 
 
 # the figures -------------------------------------------------------------------------------

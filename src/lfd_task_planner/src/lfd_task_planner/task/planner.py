@@ -353,7 +353,7 @@ class TaskPlanner:
             c = self.configuration_cost(q_pick, q_cur)
             places = self.arm.ik(t_place @ cand.tcp_in_object, link=self.tcp, seed=q_pick, all_solutions=True)
             if places:
-                best = min(best, c + min(self.configuration_cost(q, q_pick) for q in places))
+                best = min(best, c + float(self.configuration_costs(places, q_pick).min()))
         return best
 
     def _plan_keyframes(self, pick, place, obj, objects, poses, t_place, q_cur, fingers, deadline, cancelled):
@@ -477,8 +477,10 @@ class TaskPlanner:
         configuration_cost: little joint travel, and no winding beyond half a turn from
         mid-range)."""
         sols = self.arm.ik(target, link=self.tcp, seed=seed, accept=valid, all_solutions=True)
-        sols.sort(key=lambda q: self.configuration_cost(q, seed))
-        return sols[:limit]
+        if not sols:
+            return sols
+        order = np.argsort(self.configuration_costs(sols, seed), kind="stable")
+        return [sols[i] for i in order[:limit]]
 
     def configuration_cost(self, q, seed):
         """Joint travel from the seed (rad), plus a steep price per radian that a joint is
@@ -489,6 +491,13 @@ class TaskPlanner:
         travel = 0.0 if seed is None else float(np.abs(q - np.asarray(seed, float)).sum())
         excess = np.maximum(0.0, np.abs(q - self.mid_range) - np.pi)
         return travel + self.cfg.winding_cost * float(excess.sum())
+
+    def configuration_costs(self, qs, seed):
+        """configuration_cost of each row of qs, at once."""
+        qs = np.asarray(qs, float)
+        travel = 0.0 if seed is None else np.abs(qs - np.asarray(seed, float)).sum(axis=1)
+        excess = np.maximum(0.0, np.abs(qs - self.mid_range) - np.pi)
+        return travel + self.cfg.winding_cost * excess.sum(axis=1)
 
     def _line(self, q, target, valid, report=None):
         return straight_line(self.arm, q, target, self.tcp, self.cfg.cartesian_step, accept=valid, report=report)

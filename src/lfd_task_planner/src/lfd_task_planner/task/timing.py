@@ -1,15 +1,15 @@
 """Time parameterisation of joint paths: time-optimal within velocity and acceleration
-limits by TOPP-RA (toppra) on a spline through the path's points, starting and ending at
-rest; plus rest-to-rest cubic moves for the gripper."""
-import logging
-
+limits by TOPP-RA (topp.py: its two passes for box limits, checked against toppra in the
+tests) on a spline through the path's points, starting and ending at rest; plus rest-to-rest
+cubic moves for the gripper."""
 import numpy as np
+from scipy.interpolate import CubicSpline
 
-logging.getLogger("toppra").setLevel(logging.WARNING)
+from . import topp
 
 
 class TimingError(RuntimeError):
-    """The path could not be time-parameterised (toppra found no feasible profile)."""
+    """The path could not be time-parameterised (no feasible profile within the limits)."""
 
 
 def _dedupe(path, eps=1e-9):
@@ -49,38 +49,6 @@ def parameterize(path, vmax, amax, dt=0.02, max_turn=0.35):
         qd.append(pqd[1:])
         qdd.append(pqdd[1:])
     return np.concatenate(ts), np.concatenate(q), np.concatenate(qd), np.concatenate(qdd)
-
-
-_CONSTRAINTS = {}
-_SOLVERS_CHECKED = False
-
-
-def _cache_solver_lookup():
-    """TOPP-RA looks up its optional QP solvers (importlib find_spec over sys.path) for
-    every path it parameterises, 20 ms of a use-case plan; which are installed does not
-    change while the process runs, so the answer is kept."""
-    global _SOLVERS_CHECKED
-    if _SOLVERS_CHECKED:
-        return
-    import toppra.solverwrapper as wrappers
-    answer = wrappers.available_solvers(output_msg=False)
-    wrappers.available_solvers = lambda output_msg=True: answer
-    _SOLVERS_CHECKED = True
-
-
-def _constraints(vmax, amax):
-    """TOPP-RA's joint velocity and acceleration constraints for these limits, made once:
-    its constructors format the limit arrays for a debug message, which cost a quarter of
-    a use-case plan when made per motion. They hold no path state, so they are shared."""
-    vmax, amax = np.asarray(vmax, float), np.asarray(amax, float)
-    key = (vmax.tobytes(), amax.tobytes())
-    if key not in _CONSTRAINTS:
-        import toppra.constraint as constraint
-        if len(_CONSTRAINTS) > 64:
-            _CONSTRAINTS.clear()
-        _CONSTRAINTS[key] = [constraint.JointVelocityConstraint(np.stack([-vmax, vmax], axis=1)),
-                             constraint.JointAccelerationConstraint(np.stack([-amax, amax], axis=1))]
-    return _CONSTRAINTS[key]
 
 
 def _straight(path, tol=1e-9):
@@ -129,21 +97,15 @@ def _parameterize_smooth(path, vmax, amax, dt):
     spline through the points."""
     if len(path) > 1 and _straight(path):
         return straight_move(path[0], path[-1], vmax, amax, dt)
-    import toppra as ta
-    import toppra.algorithm as algo
-
     dof = path.shape[1]
     if len(path) == 1:
         z = np.zeros((1, dof))
         return np.zeros(1), path.copy(), z, z.copy()
     chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
     ss = chord / chord[-1]
-    spline = ta.SplineInterpolator(ss, path, bc_type="clamped")
+    spline = CubicSpline(ss, path, bc_type="clamped")
     grid = max(50, min(1000, 4 * len(path)))
-    _cache_solver_lookup()
-    inst = algo.TOPPRA(_constraints(vmax, amax), spline,
-                       gridpoints=np.linspace(0.0, 1.0, grid + 1), parametrizer="ParametrizeConstAccel")
-    traj = inst.compute_trajectory(0.0, 0.0)
+    traj = topp.profile(spline, np.linspace(0.0, 1.0, grid + 1), vmax, amax)
     if traj is None:
         raise TimingError("no feasible time profile within the velocity and acceleration limits")
     # TOPP-RA holds the limits at its grid points; in between, the spline's curvature can

@@ -119,7 +119,7 @@ class _Batch:
         self.allowed, self.configs, self.points = frozenset(), [], []
 
     def add(self, k, qs, allowed):
-        if allowed != self.allowed:
+        if allowed is not self.allowed and allowed != self.allowed:
             problem = self.check()
             if problem:
                 return problem
@@ -163,6 +163,7 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
     detaches = sorted(places)
     place_support = {}
     batch = _Batch(world, names)
+    allowed_sets = {}                # (stage kind, next detach) -> allowed pairs, until an event
 
     def report(found):
         k, pairs = found
@@ -177,22 +178,25 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
             trans, ang = motion[link]
             worst = max(worst, trans[k - 1] + reach * ang[k - 1])
         n = max(1, int(np.ceil(worst / max_motion)))
-        allowed = set()
-        if kind_of[k] == "lift":
-            allowed |= pick_support
-        elif kind_of[k] in ("place", "release"):
-            nxt = next((d for d in detaches if d >= k), None)
-            if nxt is not None:
+        kind = kind_of[k]
+        nxt = next((d for d in detaches if d >= k), None) if kind in ("place", "release") else None
+        key = (kind, nxt)
+        if key not in allowed_sets:          # the same for every point until the world changes
+            allowed = set()
+            if kind == "lift":
+                allowed |= pick_support
+            elif nxt is not None:
                 if nxt not in place_support:
                     obj_id, t_target = places[nxt]
                     place_support[nxt] = {(obj_id, o) for o in world.objects_near(obj_id, t_target,
                                                                                   support_distance)}
                 allowed |= place_support[nxt]
-        if kind_of[k] in CONTACT_STAGES:
-            allowed |= {(o, l) for o in world.object_ids() for l in gripper_links}
+            if kind in CONTACT_STAGES:
+                allowed |= {(o, l) for o in world.object_ids() for l in gripper_links}
+            allowed_sets[key] = frozenset(allowed)
         steps = np.arange(1, n + 1)[:, None] / n
         qs = traj.positions[k - 1] + (traj.positions[k] - traj.positions[k - 1]) * steps
-        found = batch.add(k, qs, frozenset(allowed))
+        found = batch.add(k, qs, allowed_sets[key])
         if found:
             return report(found)
         if k not in by_index:
@@ -200,6 +204,7 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
         found = batch.check()            # the world changes here: check what came before
         if found:
             return report(found)
+        allowed_sets.clear()
         for _, kind, obj, link in by_index[k]:
             t_link = tf[link][k]
             if kind == "detach" and obj not in held:
