@@ -294,7 +294,7 @@ def main():
     print("# Task planning benchmark (bench/plan_bench.py)\n")
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
     print(f"- machine: {os.cpu_count()} cores, {cpu}; Python {platform.python_version()}")
-    print("- planner: default PlannerConfig (velocity scaling 0.5, 4 rad/s^2), verification on;"
+    print("- planner: default PlannerConfig (velocity scaling 0.5) with the cell's joint_limits.yaml, verification on;"
           " each plan starts from the zero configuration\n")
     load = os.getloadavg()
     print(f"- load average at the start: {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min)\n")
