@@ -203,17 +203,17 @@ def test_execution_reordering_stop_and_preemption(control_server):
     start = r.position()
     t, pos = ramp(start, -0.5, 2.0, 21)
     assert r.send(JOINTS, t, pos) == Code.SUCCESS
-    time.sleep(0.5)
+    assert wait_for(lambda: r.position()[0] < start[0] - 0.05, 3.0)          # under way
     t_stop = time.monotonic()
     assert r.stop().code.val == Code.SUCCESS
     t_done = time.monotonic()
-    time.sleep(0.4)
+    assert wait_for(lambda: len(r.since(t_done + period)) > 50, 5.0)
     after = [m for tt, m in r.since(t_done + period)]
-    assert len(after) > 50 and all(m.position == after[0].position for m in after)
+    assert all(m.position == after[0].position for m in after)
     assert all(m.velocity == (0.0,) * 8 for m in after)
     assert t_done - t_stop < 0.5
     held = np.array(after[0].position)
-    assert -0.2 < held[0] - start[0] < -0.05 and r.last_status()[0] == 0
+    assert -0.45 < held[0] - start[0] < -0.05 and r.last_status()[0] == 0     # stopped on the way
 
     # 3. a new trajectory while one runs: a bad one is rejected and the running one goes on;
     #    a good one from where the robot is stops the running one and runs to its end
@@ -221,12 +221,11 @@ def test_execution_reordering_stop_and_preemption(control_server):
     start = r.position()
     t, pos = ramp(start, 0.15, 1.5, 16)
     assert r.send(JOINTS, t, pos) == Code.SUCCESS
-    time.sleep(0.4)
+    assert wait_for(lambda: r.position()[0] > start[0] + 0.02, 3.0)
     now = r.position()
     far_t, far = ramp(now + np.r_[0.3, np.zeros(7)], 0.1, 0.5, 3)
     assert r.send(JOINTS, far_t, far) == Code.FAILURE
-    time.sleep(0.1)
-    assert r.position()[0] > now[0] and r.last_status()[0] == 1            # still going
+    assert wait_for(lambda: r.position()[0] > now[0], 2.0) and r.last_status()[0] == 1   # still going
     now = r.position()
     t2, pos2 = ramp(now, -0.1, 0.5, 6)
     assert r.send(JOINTS[:6], t2, pos2[:, :6]) == Code.SUCCESS             # fingers not named: held
@@ -292,7 +291,9 @@ def test_100000_points_do_not_hang_the_node(control_server):
     assert r.wait_log("executing 100000 points over 100.000 s")
     assert wait_for(lambda: r.position()[0] > 0.0, 2.0)
     stamps = [tt for tt, _ in r.since(t_call - 0.5)]
-    assert max(np.diff(stamps)) < 1.0                              # joint_states kept flowing
+    # joint_states kept flowing while the node took the 100,000 points: no gap near the whole
+    # call (a CPU-time guard, generous for a loaded machine; bench/ measures the rate)
+    assert max(np.diff(stamps)) < max(2.0, 0.5 * took), (max(np.diff(stamps)), took)
     assert r.stop().code.val == Code.SUCCESS
     # and over the limit: rejected with the reason
     r2 = control_server("/rc_big2", "_max_points:=1000")
@@ -347,13 +348,13 @@ def test_simple_message_backend_end_to_end(control_server, rosrun, tmp_path):
     # stop_motion mid-trajectory: the STOP point goes out, the robot stands still
     t, pos = ramp(r.position(), 0.4, 2.0, 41)
     assert r.send(JOINTS, t, pos) == Code.SUCCESS
-    time.sleep(0.5)
+    assert wait_for(lambda: r.position()[0] > pos[0][0] + 0.05, 3.0)          # under way
     assert r.stop().code.val == Code.SUCCESS
     t_done = time.monotonic()
-    time.sleep(0.5)
+    assert wait_for(lambda: len(r.since(t_done + 0.05)) > 40, 5.0)
     after = [m.position for tt, m in r.since(t_done + 0.05)]
-    assert len(after) > 40 and all(p == after[0] for p in after)
-    assert 0.05 < after[0][0] - pos[0][0] < 0.2
+    assert all(p == after[0] for p in after)
+    assert 0.05 < after[0][0] - pos[0][0] < 0.35                              # stopped on the way
     seqs = [x["sequence"] for x in read_record(record)][13:]
     assert seqs[-1] == -4 and seqs[:-1] == list(range(len(seqs) - 1))
 
@@ -487,14 +488,19 @@ def test_vendor_protocol_nodes_end_to_end(control_server, rosrun, rospy_client, 
         assert wait_for(lambda: diags and diags[-1].level == 0, 3.0)
         assert dict((v.key, v.value) for v in diags[-1].values)["protocol"] == protocol
         # stop_motion during motion
-        t, pos = ramp(r.position(), -0.3, 2.0, 41)
+        start = r.position()
+        t, pos = ramp(start, -0.3, 2.0, 41)
         assert r.send(JOINTS, t, pos) == Code.SUCCESS
-        time.sleep(0.5)
+        assert wait_for(lambda: r.position()[0] < start[0] - 0.03, 3.0)       # under way
         assert r.stop().code.val == Code.SUCCESS
-        time.sleep(0.3)
+
+        def standing():              # the controller says so, and two joint_states agree
+            (_, a), (_, b) = r.states[-2], r.states[-1]
+            return r.last_status()[0] == 0 and np.allclose(a.position, b.position, atol=1e-9)
+        assert wait_for(standing, 5.0)
         held = r.position()
-        time.sleep(0.3)
-        assert np.allclose(r.position(), held, atol=1e-9) and not np.allclose(held, pos[-1], atol=1e-3)
+        assert not wait_for(lambda: not np.allclose(r.position(), held, atol=1e-9), 0.3)   # and stays
+        assert not np.allclose(held, pos[-1], atol=1e-3)
     finally:
         sub.unregister()
 

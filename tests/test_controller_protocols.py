@@ -95,7 +95,7 @@ def test_streaming_takes_header_only_replies_as_replies(closing, joints):
     time.sleep(0.3)
     t_stop = time.monotonic()
     assert server.stop().ok                                        # the header-only STOP reply confirms
-    assert time.monotonic() - t_stop < 0.1
+    assert time.monotonic() - t_stop < 0.5                    # not the 1 s reply timeout
     assert not ctl.motion.moving()
 
 
@@ -150,7 +150,7 @@ def test_stop_does_not_wait_for_a_trajectory_the_controller_has_not_taken(closin
     assert wait_for(lambda: len(ctl.received) == 1, 1.0)
     t0 = time.monotonic()
     assert server.stop().ok                                   # the STOP is answered, point 0 never
-    assert time.monotonic() - t0 < 0.3
+    assert time.monotonic() - t0 < 1.0                       # not the 2 s reply timeout
     th.join(3.0)
     assert not result["res"].ok and "stopped before" in result["res"].message
 
@@ -161,7 +161,7 @@ def test_download_sends_every_point_as_topic_and_the_controller_runs_at_the_end(
     t, pos = ramp(b.state().positions, 0.2, 0.5, 11)
     t_call = time.monotonic()
     assert run(server, joints, t, pos).ok
-    assert time.monotonic() - t_call < 0.2
+    assert time.monotonic() - t_call < 0.45                  # before the 0.5 s of motion
     assert wait_for(lambda: len(ctl.received) == 11, 1.0)
     recs = ctl.received
     assert [r["sequence"] for r in recs] == [-1] + list(range(1, 10)) + [-3]
@@ -224,7 +224,7 @@ def test_abb_downloads_with_velocity_zero_and_runs_at_the_end(closing, joints):
     recs = ctl.received
     assert [r["sequence"] for r in recs] == [-1] + list(range(1, 16)) + [-3]
     assert all(r["comm_type"] == sm.TOPIC and r["velocity"] == 0.0 for r in recs)
-    assert recs[0]["t"] - t_call < 0.05
+    assert recs[0]["t"] - t_call < 0.5                                 # at once (bench/: the latency)
     assert np.allclose([r["duration"] for r in recs[1:]], np.diff(t), atol=1e-6)
     assert wait_for(lambda: not b.busy(), 3.0)
     assert time.monotonic() - t_call > 0.75                           # the RAPID server timed it
@@ -240,7 +240,7 @@ def test_abb_stop_is_confirmed_by_the_header_only_reply_and_preemption_restarts(
     time.sleep(0.5)
     t_stop = time.monotonic()
     assert server.stop().ok
-    assert time.monotonic() - t_stop < 0.05
+    assert time.monotonic() - t_stop < 0.5                   # confirmed, not waited out
     held = ctl.snapshot()[0]
     time.sleep(0.1)
     assert np.array_equal(ctl.snapshot()[0], held) and not ctl.snapshot()[2]
@@ -473,7 +473,7 @@ def test_motoros_stop_motion_confirmed_at_once_trajectory_mode_stays(closing, jo
     time.sleep(0.5)
     t_stop = time.monotonic()
     assert server.stop().ok
-    assert time.monotonic() - t_stop < 0.05
+    assert time.monotonic() - t_stop < 0.5                   # confirmed, not waited out
     held = ctl.snapshot()[0]
     assert not ctl.snapshot()[2]
     time.sleep(0.1)

@@ -4,7 +4,7 @@ acceleration between grid points): same durations on random joint paths; and wha
 planner keeps from it (timing._parameterize_smooth) stays within every limit."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from scipy.interpolate import CubicSpline
 
 from lfd_task_planner.task import timing, topp
@@ -32,8 +32,16 @@ def toppra_duration(path, vmax, amax, grid):
     return None if traj is None else traj.duration
 
 
-@settings(max_examples=40, deadline=None)
+def within_limits(path, vmax, amax):
+    t, q, qd, qdd = timing._parameterize_smooth(path, vmax, amax, 0.01)
+    return (np.all(np.abs(qd) <= vmax * (1 + 1e-6)) and np.all(np.abs(qdd) <= amax * (1 + 1e-6))
+            and np.allclose(q[[0, -1]], path[[0, -1]]))
+
+
+# the same examples on every run (derandomize): the suite passes or fails on merit
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2 ** 31), n_points=st.integers(3, 40), scale=st.floats(0.01, 3.0))
+@example(seed=573, n_points=3, scale=0.01)
 def test_same_durations_as_toppra(seed, n_points, scale):
     path = random_path(seed, n_points, scale=scale)
     rng = np.random.default_rng(seed + 1)
@@ -41,7 +49,12 @@ def test_same_durations_as_toppra(seed, n_points, scale):
     grid = np.linspace(0.0, 1.0, max(50, min(1000, 4 * len(path))) + 1)
     expected = toppra_duration(path, vmax, amax, grid)
     got = topp.profile(CubicSpline(spline_of(path), path, bc_type="clamped"), grid, vmax, amax)
-    assert expected is not None and got is not None
+    assert got is not None
+    if expected is None:
+        # toppra's solver gives up on some very short paths (seed 573, 3 points, 0.01 rad):
+        # the profile here must still time them within every limit
+        assert within_limits(path, vmax, amax)
+        return
     assert got.duration == pytest.approx(expected, rel=1e-3)         # toppra solves each stage numerically
 
 

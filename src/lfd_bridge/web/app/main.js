@@ -904,6 +904,8 @@ function startPreview(res, wall) {
   const pb = buildPlayback(res);
   S.plan = pb;
   S.preview = { t: 0, playing: true, last: performance.now() };
+  // what the page shows, from now on (the frames update it; a slow renderer may not have drawn one yet)
+  window.lfdTwin.preview = { t: 0, duration: pb.duration, playing: true, stage: '' };
   S.mode = 'preview';
   S.ghost.root.visible = true;
   const stages = res.segments.length;
@@ -929,6 +931,7 @@ function startPreview(res, wall) {
 function stopPreview() {
   S.mode = 'demo';
   S.preview = null;
+  window.lfdTwin.preview = { t: 0, duration: 0, playing: false, stage: '' };
   if (S.ghost) S.ghost.root.visible = false;
   for (const o of S.objects.values()) { o.previewPose = null; placeGroup(o); }
   $('stage').textContent = '';
@@ -1231,6 +1234,7 @@ frame();
 window.lfdTwin = {
   ready: false,
   plan: { state: 'idle' },
+  preview: { t: 0, duration: 0, playing: false, stage: '' },
   get keyframes() { return S.keyframes; },
   get latencies() { return S.latencies; },
   get fps() { return S.fps; },
