@@ -384,11 +384,12 @@ class Collector:
             self.items.append(msg)
             self.cond.notify_all()
 
-    def wait(self, pred, timeout=5.0):
+    def wait(self, pred, timeout=5.0, after=0):
+        """The latest message matching pred among those from index `after` on."""
         deadline = time.monotonic() + timeout
         with self.cond:
             while True:
-                hit = [m for m in self.items if pred(m)]
+                hit = [m for m in self.items[after:] if pred(m)]
                 if hit:
                     return hit[-1]
                 left = deadline - time.monotonic()
@@ -430,7 +431,8 @@ def test_diff_topic_sees_each_change(srv, rospy_client):
         n = len(c.items)
         assert srv.apply(diff([op_object("nothing", CO.MOVE, pose_msg())])) is False   # no diff
         srv.reset()                                 # a replacement is published whole
-        c.wait(lambda m: not m.is_diff and m.name == "test" and not m.world.collision_objects)
+        # (the latched message at the start matches too: only what came after the last diff counts)
+        c.wait(lambda m: not m.is_diff and m.name == "test" and not m.world.collision_objects, after=n)
         assert len(c.items) == n + 1 and not c.items[n].is_diff
     finally:
         c.close()
