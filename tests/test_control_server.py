@@ -494,9 +494,10 @@ def test_vendor_protocol_nodes_end_to_end(control_server, rosrun, rospy_client, 
         assert wait_for(lambda: r.position()[0] < start[0] - 0.03, 3.0)       # under way
         assert r.stop().code.val == Code.SUCCESS
 
-        def standing():              # the controller says so, and two joint_states agree
-            (_, a), (_, b) = r.states[-2], r.states[-1]
-            return r.last_status()[0] == 0 and np.allclose(a.position, b.position, atol=1e-9)
+        def standing():              # the controller says so, and joint_states over its last 0.3 s agree
+            recent = [m.position for _, m in r.since(time.monotonic() - 0.3)]   # (its STATE every 0.1 s)
+            return (r.last_status()[0] == 0 and len(recent) > 5
+                    and all(np.allclose(p, recent[0], atol=1e-9) for p in recent))
         assert wait_for(standing, 5.0)
         held = r.position()
         assert not wait_for(lambda: not np.allclose(r.position(), held, atol=1e-9), 0.3)   # and stays

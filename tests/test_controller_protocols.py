@@ -213,6 +213,7 @@ def abb(closing, **kw):
 def test_abb_downloads_with_velocity_zero_and_runs_at_the_end(closing, joints):
     ctl = abb(closing)
     b, server = connect(closing, AbbBackend, joints, ctl)
+    assert wait_for(lambda: b.state().status.mode != -1, 2.0)          # the first STATUS came
     s0 = b.state()
     assert (s0.status.in_error, s0.status.motion_possible, s0.status.mode) == (0, 1, 2)
     t, pos = ramp(s0.positions, 0.3, 0.8, 17)

@@ -86,7 +86,7 @@ def test_a_trajectory_runs_to_its_end_and_stop_holds(cell, joints):
     assert res.ok, res.message
     assert wait_for(lambda: not b.busy(), 3.0)
     assert wait_for(lambda: np.allclose(ctl.positions(), pos[-1, :6], atol=1e-6), 1.0)
-    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-6)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-6), 1.0)   # its next datagram
     # the corrections are relative to the setpoint at RSI start, in degrees
     last = np.asarray(ctl.received[-1][1])
     assert np.allclose(last, np.degrees(pos[-1, :6]) - np.degrees([0.0, -1.0, 1.0, 0.0, 1.0, 0.0]), atol=1e-5)
