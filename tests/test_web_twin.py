@@ -526,9 +526,19 @@ def test_demonstrate_plan_execute_twice_in_one_session_from_where_the_robot_stan
         assert shown == plan["message"]
         return plan, stood
 
+    def where(element_id):
+        return page.js("const r = document.getElementById(arguments[0]).getBoundingClientRect(); "
+                       "return [r.left, r.top]", element_id)
+
     ends = []
     for cycle in range(2):
         plan, stood = demonstrate_and_plan()
+        if cycle == 0:
+            # Play turning into Pause and back does not move Execute (a click aimed at it landed
+            # beside it when the preview ended in between)
+            at, playing = where("execute"), page.twin("preview.playing")
+            page.wait(lambda: not page.twin("preview.playing"), 60, "the preview did not end")
+            assert not playing or where("execute") == at, (at, where("execute"))
         if cycle == 1:
             assert max(abs(stood[j] - ends[0][j]) for j in ends[0]) < 1e-4     # where the first one ended
         page.click("execute")
