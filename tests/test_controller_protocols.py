@@ -88,7 +88,7 @@ def test_streaming_takes_header_only_replies_as_replies(closing, joints):
     assert res.ok, res.message
     assert wait_for(lambda: not b.busy(), 3.0)                      # not "in motion forever"
     assert [r["sequence"] for r in ctl.received] == list(range(13))
-    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-6)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-6), 2.0)
     assert b.state().status.in_motion == 0
     t, pos = ramp(b.state().positions, -0.3, 2.0, 41)
     assert run(server, joints, t, pos).ok
@@ -168,7 +168,7 @@ def test_download_sends_every_point_as_topic_and_the_controller_runs_at_the_end(
     assert all(r["comm_type"] == sm.TOPIC for r in recs)
     assert np.allclose([r["duration"] for r in recs[1:]], np.diff(t), atol=1e-6)
     assert wait_for(lambda: not b.busy(), 3.0)
-    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-6)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-6), 2.0)   # its next STATE
     # one point: sent twice (start and end)
     here = b.state().positions
     assert run(server, joints, [0.0], [here]).ok
@@ -229,7 +229,7 @@ def test_abb_downloads_with_velocity_zero_and_runs_at_the_end(closing, joints):
     assert np.allclose([r["duration"] for r in recs[1:]], np.diff(t), atol=1e-6)
     assert wait_for(lambda: not b.busy(), 3.0)
     assert time.monotonic() - t_call > 0.75                           # the RAPID server timed it
-    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5), 2.0)
     assert ctl.replies == 0                                           # TOPIC messages get no reply
 
 
@@ -255,7 +255,7 @@ def test_abb_stop_is_confirmed_by_the_header_only_reply_and_preemption_restarts(
     res = run(server, joints, t2, pos2)
     assert res.ok and res.preempted, res.message
     assert wait_for(lambda: not b.busy(), 3.0)
-    assert np.allclose(b.state().positions[:6], pos2[-1, :6], atol=1e-5)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos2[-1, :6], atol=1e-5), 2.0)   # its next STATE
     assert [r["sequence"] for r in ctl.received[-7:]] == [sm.STOP_TRAJECTORY, -1, 1, 2, 3, 4, -3]
 
 
@@ -269,7 +269,7 @@ def test_abb_long_trajectories_are_reduced_split_or_refused(closing, joints, cap
     assert b.last_reduction[:3] == (1000, 2, 1)
     assert wait_for(lambda: not b.busy(), 3.0)
     assert len(ctl.activations) == 1 and len(ctl.activations[0]) == 2 and ctl.dropped_points == 0
-    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5), 2.0)
     # a wave that needs ~250 via points: three consecutive downloads of at most 100
     t, pos = wave(b.state().positions, 0.1, 3.0, 1500, periods=10)
     assert run(server, joints, t, pos).ok
@@ -279,7 +279,7 @@ def test_abb_long_trajectories_are_reduced_split_or_refused(closing, joints, cap
     runs = ctl.activations[1:]
     assert len(runs) == parts and all(len(r) <= 100 for r in runs) and ctl.dropped_points == 0
     assert sum(len(r) for r in runs) == kept + parts - 1                # each part starts where the last ended
-    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5), 2.0)
     assert "consecutive downloads" in caplog.text
     # refused with a clear reason when splitting is not wanted (the RAPID server serves one
     # client at a time, so this back-end is only built, not connected)
@@ -311,7 +311,7 @@ def test_abb_j23_coupling_and_motion_errors_reach_robot_status(closing, joints):
     assert wait_for(lambda: not b.busy(), 3.0)
     last = ctl.received[-1]["joints"]
     assert abs(last[2] - (pos[-1, 2] + pos[-1, 1])) < 1e-6                 # joint 3 + joint 2 on the wire
-    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)    # and back
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5), 2.0)    # and back
     ctl.motion_error(41617)
     assert wait_for(lambda: b.state().status.in_error == 1, 1.0)
     assert b.state().status.error_code == 41617
@@ -395,7 +395,7 @@ def test_motoros_refuses_until_enabled_then_streams_with_busy_retries(closing, j
     assert np.allclose([r["velocities"] for r in sent], vel[:, :6], atol=1e-5)
     assert b.busy_replies > 0 and any(r["reply"] == (1, 0) for r in points(ctl))   # BUSY, re-sent
     assert np.allclose(ctl.snapshot()[0], pos[-1, :6], atol=1e-5)
-    assert np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos[-1, :6], atol=1e-5), 2.0)
     assert ctl.underruns == 0
 
 

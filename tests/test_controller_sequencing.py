@@ -145,7 +145,7 @@ def test_a_replacing_trajectory_starts_where_the_robot_stopped(closing, joints, 
         starts = [r for r in points(ctl) if r["sequence"] == 0]
         assert starts[-1]["reply"] == (0, 0)            # the start check passed
     assert wait_for(lambda: not b.busy(), 5.0)
-    assert np.allclose(b.state().positions[:6], pos2[-1, :6], atol=1e-4)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], pos2[-1, :6], atol=1e-4), 2.0)   # its next STATE
     assert b.fault() is None
 
 

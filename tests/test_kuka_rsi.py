@@ -139,7 +139,7 @@ def test_rsi_stopped_at_the_controller_aborts_then_a_new_session_works(cell, joi
     stood = ctl.positions()
     ctl.rsi_on()                                          # RSI_ON again: a new start setpoint
     assert wait_for(lambda: b.ready()[0], 2.0) and b.sessions == 2
-    assert np.allclose(b.state().positions[:6], stood, atol=1e-6)
+    assert wait_for(lambda: np.allclose(b.state().positions[:6], stood, atol=1e-6), 2.0)
     t, pos = ramp(b.state().positions, -0.1, 0.5, 6)
     res = run(server, joints, t, pos)
     assert res.ok, res.message
