@@ -51,6 +51,23 @@ def test_fanuc_joint_convention_round_trips_through_the_streaming_client(control
     assert np.allclose(np.delete(sent, 2, axis=1), np.delete(pos[:, :6], 2, axis=1), atol=1e-6)
 
 
+def running_split_download(control_server, ns, mp, sp):
+    """The ABB control server on the simulated RAPID server at mp/sp, running a wave that
+    needs 3 downloads; returns (robot, t, pos, send time) once the controller moves it."""
+    r = control_server(ns, "_backend:=simple_message", "_protocol:=abb_rapid", f"_motion_port:={mp}",
+                       f"_state_port:={sp}", "_rate:=100")
+    r.wait_states()
+    start = r.position()
+    t = np.linspace(0.0, 3.0, 1500)
+    pos = np.repeat(start[None, :], len(t), axis=0)
+    pos[:, :6] += 0.1 * np.sin(2 * np.pi * 10 * t / 3.0)[:, None]
+    t_send = time.monotonic()
+    assert r.send(JOINTS, t, pos) == Code.SUCCESS
+    assert r.wait_log("the robot stops 2 times at download boundaries")
+    assert wait_for(lambda: r.last_status()[0] == 1, 2.0)                    # the controller moves it
+    return r, t, pos, t_send
+
+
 def test_abb_estop_inside_a_split_download_stops_the_rest(control_server, rosrun, rospy_client):
     """The wave needs 3 RAPID downloads; an e-stop in the first: the rest is never sent (RAPID
     would run it from wherever the robot stands), /diagnostics says why, robot_status shows
@@ -62,17 +79,7 @@ def test_abb_estop_inside_a_split_download_stops_the_rest(control_server, rosrun
     sub, diags = diagnostics_of(rospy_client, ns)
     estop = rospy_client.ServiceProxy(f"{ns}/sim_controller_node/set_estop", SetBool)
     try:
-        r = control_server(ns, "_backend:=simple_message", "_protocol:=abb_rapid", f"_motion_port:={mp}",
-                           f"_state_port:={sp}", "_rate:=100")
-        r.wait_states()
-        start = r.position()
-        t = np.linspace(0.0, 3.0, 1500)
-        pos = np.repeat(start[None, :], len(t), axis=0)
-        pos[:, :6] += 0.1 * np.sin(2 * np.pi * 10 * t / 3.0)[:, None]
-        t_send = time.monotonic()
-        assert r.send(JOINTS, t, pos) == Code.SUCCESS
-        assert r.wait_log("the robot stops 2 times at download boundaries")
-        assert wait_for(lambda: r.last_status()[0] == 1, 2.0)                # the controller moves it
+        r, t, pos, t_send = running_split_download(control_server, ns, mp, sp)
         assert estop(True).success
         assert wait_for(lambda: r.last_status()[4] == 1, 1.0)                # e_stopped, as RAPID says
         assert estop(False).success
@@ -207,16 +214,7 @@ def test_abb_stop_the_status_does_not_show_inside_a_split_download(control_serve
     sub, diags = diagnostics_of(rospy_client, ns)
     stop = rospy_client.ServiceProxy(f"{ns}/sim_controller_node/stop_unreported", Trigger)
     try:
-        r = control_server(ns, "_backend:=simple_message", "_protocol:=abb_rapid", f"_motion_port:={mp}",
-                           f"_state_port:={sp}", "_rate:=100")
-        r.wait_states()
-        start = r.position()
-        t = np.linspace(0.0, 3.0, 1500)
-        pos = np.repeat(start[None, :], len(t), axis=0)
-        pos[:, :6] += 0.1 * np.sin(2 * np.pi * 10 * t / 3.0)[:, None]
-        assert r.send(JOINTS, t, pos) == Code.SUCCESS
-        assert r.wait_log("the robot stops 2 times at download boundaries")
-        assert wait_for(lambda: r.last_status()[0] == 1, 2.0)
+        r, t, pos, _ = running_split_download(control_server, ns, mp, sp)
         assert stop().success
         assert wait_for(lambda: any(d.level == 2 and "download 1 of 3 did not reach its end" in d.message
                                     for d in diags), 8.0)
