@@ -112,21 +112,44 @@ class RosMaster:
             apply_env(env, host_env(self.host))
         return env
 
-    def start(self, timeout=20.0):
+    def start(self, timeout=20.0, attempts=5):
+        """Start rosmaster and wait until it answers. A free port can be taken by another
+        process (another test worker's master) before rosmaster binds it: a master that
+        answers with another pid is not ours, so a new free port is tried."""
+        for attempt in range(attempts):
+            if self._start_once(timeout):
+                return self
+            if attempt + 1 < attempts and self.host is None:
+                self.port = free_port()
+                self.uri = f"http://127.0.0.1:{self.port}/"
+        raise RuntimeError(f"rosmaster: port {self.port} is another master's ({attempts} tries)")
+
+    def _start_once(self, timeout):
         log = open(self.log_dir / "rosmaster.log", "wb")
         self.proc = subprocess.Popen(["rosmaster", "--core", "-p", str(self.port)],
                                      env=self.env(), stdout=log, stderr=subprocess.STDOUT,
                                      start_new_session=True, preexec_fn=_stop_with_parent)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
+            pid = self._answering_pid()
+            if pid == self.proc.pid:
+                return True
+            if pid is not None:                      # someone else's master on this port
+                self.stop()
+                return False
             if self.proc.poll() is not None:
                 raise RuntimeError(f"rosmaster exited with {self.proc.returncode}; "
                                    f"see {self.log_dir / 'rosmaster.log'}")
-            if self.is_up():
-                return self
             time.sleep(0.05)
         self.stop()
         raise RuntimeError(f"rosmaster on port {self.port} did not come up in {timeout} s")
+
+    def _answering_pid(self):
+        try:
+            code, _, pid = xmlrpc.client.ServerProxy(self.uri).getPid("/harness")
+            return int(pid) if code == 1 else None
+        except OSError:
+            return None
 
     def is_up(self):
         try:
