@@ -145,3 +145,20 @@ def test_rsi_stopped_at_the_controller_aborts_then_a_new_session_works(cell, joi
     assert res.ok, res.message
     assert wait_for(lambda: not b.busy(), 3.0)
     assert wait_for(lambda: np.allclose(ctl.positions(), pos[-1, :6], atol=1e-6), 1.0)
+
+
+def test_the_record_holds_every_correction_taken_and_close_ends_it(cell, joints, tmp_path):
+    """~record (the simulated controllers' common base): one JSON line per answer taken in
+    time, the same IPOC and AK values the controller moved by."""
+    import json
+    path = tmp_path / "rsi.jsonl"
+    ctl, b, server = cell(record=str(path))
+    t, pos = ramp(b.state().positions, 0.1, 0.5, 11)
+    assert run(server, joints, t, pos).ok
+    assert wait_for(lambda: not b.busy(), 3.0)
+    ctl.close()
+    lines = [json.loads(x) for x in path.read_text().splitlines()]
+    assert len(lines) == len(ctl.received) > 10
+    assert [(r["ipoc"], r["corrections"]) for r in lines] == [(i, list(c)) for i, c in ctl.received]
+    assert np.allclose(lines[-1]["corrections"], np.degrees(pos[-1, :6] - pos[0, :6]), atol=1e-5)
+    assert not ctl._threads[0].is_alive()

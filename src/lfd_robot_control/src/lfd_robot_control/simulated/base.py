@@ -82,9 +82,13 @@ class SimServer:
     def __exit__(self, *exc):
         self.close()
 
+    def announcement(self):
+        """The line that says where it serves (`listening motion=P state=P ...`)."""
+        return "listening " + " ".join(f"{kind}={port}" for kind, port in self.ports.items())
+
     def serve_until_signalled(self):
         """The command-line life: signal handlers first (so an early SIGTERM is not fatal),
-        listen, announce `listening motion=P state=P ...` on stdout, run until SIGINT or
+        listen, print announcement() on stdout, run until SIGINT or
         SIGTERM, close. Exit status 0, or 2 when a port cannot be bound."""
         done = threading.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -94,7 +98,7 @@ class SimServer:
         except OSError as exc:
             print(f"cannot listen on {self.host}: {exc}", file=sys.stderr)
             return 2
-        print("listening " + " ".join(f"{kind}={port}" for kind, port in self.ports.items()), flush=True)
+        print(self.announcement(), flush=True)
         while not done.wait(0.5):
             pass
         self.close()

@@ -13,6 +13,9 @@
 - faults for tests: `rsi_off()` (the program stops RSI, or an e-stop), `rsi_on()` (a new
   session from where the robot stands), `lose(n)` (the next n datagrams to the ROS side are
   lost), `reply_delay` (s the answers take on the way back; >= cycle makes each one late).
+It stands on the simulated controllers' base (`base.SimServer`: its threads, `~record`, close,
+the command-line life) but listens on no port: on RSI the controller sends first, to the ROS
+side's address. The record holds every answer taken in time (IPOC, AK corrections in degrees).
 Choices where facts are unconfirmed: the axis speed limit and the jump check are the
 simulator's (a real drive faults on its own terms); ASPos stays the session's start (as
 kuka_rsi_simulator has it); Cartesian fields are zero.
@@ -28,14 +31,16 @@ import time
 import numpy as np
 
 from ..kuka_rsi import message as rsi
-from .base import float_list
+from .base import SimServer, float_list
 
 log = logging.getLogger("lfd_robot_control.simulated.kuka_rsi")
 
 
-class KukaRsiController:
+class KukaRsiController(SimServer):
     def __init__(self, host="127.0.0.1", port=rsi.DEFAULT_PORT, initial=None, cycle=0.004, max_speed=3.0,
-                 timeout=100, max_correction=360.0, logger=None, clock=time.monotonic):
+                 timeout=100, max_correction=360.0, logger=None, clock=time.monotonic, record=None):
+        super().__init__(host, {})          # no port of its own: it sends to the ROS side
+        self.record_to(record)
         self.target = (host, int(port))
         self.cycle = float(cycle)
         if not 0.001 <= self.cycle <= 0.1:
@@ -62,8 +67,6 @@ class KukaRsiController:
         self.sent = 0
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, 0))
-        self._stop = threading.Event()
-        self._thread = None
 
     # faults and control ----------------------------------------------------------------------
     def rsi_on(self):
@@ -92,15 +95,14 @@ class KukaRsiController:
         if sys.getswitchinterval() > 0.0005:      # its cycle must not wait for other threads
             sys.setswitchinterval(0.0005)
         self.rsi_on()
-        self._thread = threading.Thread(target=self._loop, daemon=True, name="rsi-sim")
-        self._thread.start()
+        self._spawn(self._loop, name="rsi-sim")
         return self
 
-    def close(self):
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        self.sock.close()
+    def _open_connections(self):
+        return [self.sock]
+
+    def announcement(self):
+        return f"sending RSI datagrams to {self.target[0]}:{self.target[1]} every {self.cycle * 1000:.0f} ms"
 
     # the cycle ----------------------------------------------------------------------------------
     def _loop(self):
@@ -163,6 +165,7 @@ class KukaRsiController:
                 continue                  # late: the controller counts it when the cycle ends
             with self._lock:
                 self.received.append((their_ipoc, corr))
+                self.write_record({"ipoc": their_ipoc, "corrections": list(corr)})
                 corr = np.asarray(corr, float)
                 bad = np.flatnonzero(np.abs(corr) > self.max_correction)
                 if len(bad):
@@ -188,6 +191,7 @@ def parse_args(argv=None):
     ap.add_argument("--initial", default="", help="comma-separated axes in rad")
     ap.add_argument("--cycle", type=float, default=0.004, help="RSI cycle in s (0.004, or 0.012 in IPO mode)")
     ap.add_argument("--max-speed", type=float, default=3.0, help="axis speed limit in rad/s")
+    ap.add_argument("--record", default=None, help="append every answer taken (JSON lines) to this file")
     return ap.parse_args(argv)
 
 
@@ -195,18 +199,12 @@ def main(argv=None):
     args = parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     try:
-        ctl = KukaRsiController(args.host, args.port, float_list(args.initial) or None, args.cycle, args.max_speed)
+        ctl = KukaRsiController(args.host, args.port, float_list(args.initial) or None, args.cycle, args.max_speed,
+                                record=args.record)
     except ValueError as exc:
         print(f"kuka_rsi: {exc}", file=sys.stderr)
         return 2
-    ctl.start()
-    print(f"sending RSI datagrams to {args.host}:{args.port} every {args.cycle * 1000:.0f} ms", flush=True)
-    try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        ctl.close()
-    return 0
+    return ctl.serve_until_signalled()
 
 
 if __name__ == "__main__":
