@@ -13,6 +13,14 @@ stops (as before). A blend leaves the collision-checked free path, so the whole 
 replayed by the planner's verification afterwards; a collision inside a blend halves that
 blend (and after `rounds` tries turns the corner into a stop) and the plan is timed again.
 
+Shortcuts: a straight stage only needs to be straight near the object, where the gripper
+acts. The planner may give each piece of a section a shortcut path (planner.py: the lift and
+the retreat kept for their first few mm, the descent for its last, one collision-checked
+joint-space line between them), so the lift and the descent overlap the transport instead of
+running in series with it. The section keeps whichever of its planned and its shortcut paths
+is faster; a shortcut the verification finds in collision is given up for the planned path
+(the free motion OMPL found) and the program is timed again.
+
 `Program` collects a task's arm stages and gripper actions and builds the timed trajectory
 with its attach/detach events; `cycle_figures` gives the cycle time, its lower bound (each
 joint's minimum time for its travel) and the time spent standing.
@@ -27,6 +35,8 @@ from .trajectory import TrajectoryBuilder
 
 STRAIGHT_STAGES = ("approach", "lift", "place", "retreat")
 GRIPPER_STAGES = ("open", "close", "release")
+LINE_STEP = 0.05        # rad between the points of a shortcut line handed to timing
+SHORTCUT = -1           # the key of a section's shortcut in `shrink` (0.0: given up)
 
 
 def stage_kind(stage):
@@ -209,9 +219,9 @@ class Program:
     def __init__(self, joint_names, start, arm_cols, finger_cols, vmax_arm, amax_arm, vmax_fingers,
                  amax_fingers, dt, blend=True, max_blend=0.1, tcp=None, blend_zone=0.02, line_tolerance=0.002):
         """tcp: (N, arm dof) -> (N, 3) TCP positions; without it blends stay off the straight
-        stages. blend_zone (m): a blend may leave a straight stage only this near its end that
-        meets a free motion (at most half the line); elsewhere the TCP stays within
-        line_tolerance (m) of the line, checked on every sample."""
+        stages and there are no shortcuts. blend_zone (m): a blend may leave a straight stage
+        only this near its end that meets a free motion (at most half the line); elsewhere the
+        TCP stays within line_tolerance (m) of the line, checked on every sample."""
         self.tcp, self.blend_zone, self.line_tolerance = tcp, blend_zone, line_tolerance
         self.joint_names, self.start = list(joint_names), np.asarray(start, float)
         self.arm_cols, self.finger_cols = list(arm_cols), list(finger_cols)
@@ -221,8 +231,11 @@ class Program:
         self.items = []          # ("arm", stage, keyframe, path) / ("gripper", stage, keyframe, f_from, f_to, event)
         self._cache = {}
 
-    def arm(self, stage, keyframe, path):
-        self.items.append(("arm", stage, keyframe, np.asarray(path, float)))
+    def arm(self, stage, keyframe, path, short=None):
+        """short: the piece's path in its section's shortcut (every piece of the section
+        needs one), None: no shortcut."""
+        self.items.append(("arm", stage, keyframe, np.asarray(path, float),
+                           None if short is None else np.asarray(short, float)))
 
     def gripper(self, stage, keyframe, f_from, f_to, event=None):
         """event: None, or (kind, object, link) made at the action's end (attach/detach)."""
@@ -245,9 +258,31 @@ class Program:
             out.append(("arm", run))
         return out
 
+    @staticmethod
+    def _shortcut(run):
+        """The run with every piece's shortcut path (see the module), or None unless every
+        piece has one."""
+        if any(r[4] is None for r in run):
+            return None
+        return [(r[0], r[1], r[2], r[4], None) for r in run]
+
     def _time_section(self, sid, run, shrink):
+        """(ts, q, qd, qdd, labels, sp, run): the section timed; `run` is the one timed (the
+        planned one or its shortcut, whichever is faster and not given up)."""
         key = (sid, tuple(sorted(shrink.items())))
         if key not in self._cache:
+            timed = self._time_run(run, {k: v for k, v in shrink.items() if k != SHORTCUT})
+            short = self._shortcut(run) if shrink.get(SHORTCUT, 1.0) > 0 else None
+            if short is not None:
+                timed_short = self._time_run(short, {k: v for k, v in shrink.items() if k != SHORTCUT})
+                if timed_short[0][-1] < timed[0][-1]:
+                    timed = timed_short
+            self._cache[key] = timed
+        return self._cache[key]
+
+    def _time_run(self, run, shrink):
+        """The run's section path (its corners rounded within `shrink`) timed."""
+        if True:
             stages = [r[1] for r in run]
             paths = [r[3] for r in run]
             sp = section_path(stages, paths, blend=self.blend, max_blend=self.max_blend,
@@ -260,9 +295,7 @@ class Program:
                 if timed0[0][-1] < ts[-1]:
                     sp, (ts, q, qd, qdd, parts) = sp0, timed0
             labels = sample_labels(sp.points, sp.labels, parts, sp.stops)
-            # which samples lie in which blend (for the verification's findings)
-            self._cache[key] = (ts, q, qd, qdd, labels, sp)
-        return self._cache[key]
+            return ts, q, qd, qdd, labels, sp, run
 
     def _zones(self, run):
         """Per straight piece: the joint-space arc at its start and at its end whose TCP lies
@@ -270,7 +303,7 @@ class Program:
         if self.tcp is None or not self.blend:
             return {}
         out = {}
-        for k, (_, stage, _, path) in enumerate(run):
+        for k, (_, stage, _, path, _) in enumerate(run):
             if not is_straight(stage) or len(path) < 2:
                 continue
             x = self.tcp(path)
@@ -328,6 +361,10 @@ class Program:
             if not problems:
                 return traj, events, problems
             point = getattr(problems[0], "point", None)
+            sid = self._shortcut_at(where, point)
+            if sid is not None:                 # give the shortcut up: the planned path, checked by OMPL
+                shrink[sid] = {SHORTCUT: 0.0}
+                continue
             hit = self._blend_at(where, point)
             if hit is None:
                 return traj, events, problems
@@ -337,11 +374,21 @@ class Program:
         return traj, events, problems
 
     @staticmethod
+    def _shortcut_at(where, point):
+        """The section whose shortcut holds trajectory point `point` (None: none does)."""
+        if point is None:
+            return None
+        for sid, first, sp, sample_of_path, short in where:
+            if short and first <= point <= first + len(sample_of_path) - 1:
+                return sid
+        return None
+
+    @staticmethod
     def _blend_at(where, point):
         """(section, corner) whose blend holds trajectory point `point` (or is nearest before it)."""
         if point is None:
             return None
-        for sid, first, sp, sample_of_path in where:
+        for sid, first, sp, sample_of_path, _ in where:
             if first <= point <= first + len(sample_of_path) - 1:
                 k = int(sample_of_path[point - first])
                 best = None
@@ -369,16 +416,18 @@ class Program:
                 if event is not None:
                     events.append((b.count - 1, event[0], event[1], event[2]))
                 continue
-            ts, q, qd, qdd, labels, sp = self._time_section(sid, content, shrink.get(sid, {}))
+            ts, q, qd, qdd, labels, sp, timed = self._time_section(sid, content, shrink.get(sid, {}))
+            short = timed is not content
+            content = self._run_of[sid] = timed
             first = b.count
             # nearest path point of each sample, for mapping a finding back to its blend
-            where.append((sid, first - 1, sp, _nearest_path_points(sp.points, q)))
+            where.append((sid, first - 1, sp, _nearest_path_points(sp.points, q), short))
             k, n = 1, len(ts)
             while k < n:
                 e = k
                 while e + 1 < n and labels[e + 1] == labels[k]:
                     e += 1
-                _, stage, kf, _ = content[labels[k]]
+                _, stage, kf, _, _ = content[labels[k]]
                 sl = slice(k - 1, e + 1)
                 b.append(ts[sl] - ts[k - 1], q[sl], qd[sl], qdd[sl], self.arm_cols, kf.index, kf.type, kf.object,
                          stage)

@@ -30,6 +30,9 @@ class PlannerConfig:
     blend: bool = False                    # round the corners between gripper actions (blending.py)
     max_blend: float = 0.1                 # rad of joint-space arc a blend may take either side of a corner
     blend_zone: float = 0.02               # m: a blend leaves a straight stage only this near its free end
+    straight_keep: object = None           # m of a straight stage kept straight next to the gripper action,
+                                           # beyond it a joint-space shortcut when faster; "auto": the
+                                           # grasp's deepest finger overlap + KEEP_MARGIN; None: whole lines
     gripper_acceleration: float = 0.5      # m/s^2 for the finger joints
     cartesian_step: float = 0.005          # m between IK points of straight motions
     joint_step: float = 0.005              # rad between collision checks of free motions (~5 mm at 1 m)
@@ -45,6 +48,9 @@ class PlannerConfig:
     verification_retries: int = 2          # plans again when the dense replay finds a collision
     regrasp: bool = True                   # set the object down and take it again when no grasp serves both
     regrasp_spots: int = 6                 # set-down spots planned in full before giving up
+
+
+KEEP_MARGIN = 0.002       # m beyond grasp_max_depth: the fingertips are clear of the object
 
 
 class PlanningFailure(Exception):
@@ -116,6 +122,12 @@ class TaskPlanner:
         self.velocity_limits = np.array([model.joints[j].velocity for j in self.joint_names])
         self.amax_fingers = np.full(len(self.finger_joints), self.cfg.gripper_acceleration)
         self.tip_offset = self._fingertip_offset()
+        keep = self.cfg.straight_keep
+        if keep == "auto":
+            keep = float(grasp_data.grasp_max_depth) + KEEP_MARGIN
+        elif keep is not None and not (isinstance(keep, (int, float)) and keep > 0):
+            raise ValueError(f"straight_keep must be 'auto', None or > 0 m, not {keep!r}")
+        self.straight_keep = keep
         lo, hi = self.arm.chain.lower, self.arm.chain.upper
         self.mid_range = np.where(np.isfinite(lo) & np.isfinite(hi), (lo + hi) / 2.0, 0.0)
 
@@ -231,10 +243,11 @@ class TaskPlanner:
             plan, releases = self._plan_keyframes(pick, place, obj, objects, poses, t_place, q_arm, fingers,
                                                   deadline, cancelled)
             targets.extend((place.object, t) for t in releases)
+            self._shortcut_to_pregrasp(program, plan, fingers)
             # arm stages blend into one motion until a gripper action forces a stop (blending.py)
             for piece in plan:
                 if piece[0] == "arm":
-                    program.arm(piece[1], piece[2], piece[3])
+                    program.arm(piece[1], piece[2], piece[3], piece[4] if len(piece) > 4 else None)
                     continue
                 _, stage, kf, f_from, f_to = piece
                 event = ("attach" if stage.endswith("close") else "detach" if stage.endswith("release") else None)
@@ -254,6 +267,23 @@ class TaskPlanner:
             raise PlanningFailure(ec.INVALID_MOTION_PLAN, f"{where}the planned trajectory failed verification: "
                                   + "; ".join(problems[:3]), kf)
         return PlanResult(ec.SUCCESS, f"planned {count} keyframes", traj, events=events)
+
+    def _shortcut_to_pregrasp(self, program, plan, fingers):
+        """The shortcut of the section [last retreat,] move_to_pregrasp (the scene as it is
+        before this pick, the fingers as they are): the retreat's kept part becomes the
+        program's last item's shortcut, the line the move's."""
+        if not plan or plan[0][0] != "arm" or plan[0][1] != "move_to_pregrasp" or self.straight_keep is None:
+            return
+        move = plan[0][3]
+        last = program.items[-1] if program.items else None
+        head = last[3] if (last is not None and last[0] == "arm" and blending.is_straight(last[1])
+                           and np.allclose(last[3][-1], move[0], atol=1e-9)) else None
+        h, line, _ = self._shortcut(head, None, self._valid_batch(fingers), start=move[0], end=move[-1])
+        if line is None:
+            return
+        if head is not None:
+            program.items[-1] = last[:4] + (h,)
+        plan[0] = plan[0][:4] + (line,)
 
     @staticmethod
     def _keyframe_at(traj, point):
@@ -523,6 +553,38 @@ class TaskPlanner:
         pairs = self.checker.contacts(self._state(sols[0], fingers), allowed=allowed)
         return f"every IK solution collides ({', '.join(' - '.join(p) for p in pairs) or 'collision'})"
 
+    def _shortcut(self, head, tail, valid_batch, start=None, end=None):
+        """(head, line, tail): the shortcut of a section (blending.py) whose first stage `head`
+        leaves a gripper action and whose last stage `tail` arrives at one (either may be None;
+        then the line starts at `start` / ends at `end`): the straight stages kept for
+        straight_keep m next to the gripper, one joint-space line between them, collision-free
+        by `valid_batch` every joint_step. The keep is doubled until the line is free, up to
+        the whole stage; (None, None, None) when no line is."""
+        keep = self.straight_keep
+        if keep is None:
+            return None, None, None
+        xh = None if head is None else self._tcp_positions(head)
+        xt = None if tail is None else self._tcp_positions(tail)
+        longest = max(0.0 if xh is None else float(np.linalg.norm(xh[-1] - xh[0])),
+                      0.0 if xt is None else float(np.linalg.norm(xt[-1] - xt[0])))
+        while True:
+            h = t = None
+            a, b = start, end
+            if head is not None:
+                far = np.flatnonzero(np.linalg.norm(xh - xh[0], axis=1) > keep + 1e-9)
+                h = head[:max(2, far[0])] if len(far) else head
+                a = h[-1]
+            if tail is not None:
+                far = np.flatnonzero(np.linalg.norm(xt - xt[-1], axis=1) > keep + 1e-9)
+                t = tail[min(len(tail) - 2, far[-1] + 1):] if len(far) else tail
+                b = t[0]
+            n = max(2, int(np.ceil(np.abs(b - a).max() / self.cfg.joint_step)) + 1)
+            if valid_batch(np.linspace(a, b, n)).all():
+                return h, free_motion.densify([a, b], self.cfg.path_step), t
+            if keep >= longest:
+                return None, None, None
+            keep *= 2.0
+
     def _try_grasp(self, cand, pick, place, obj, t_obj, t_place, q_cur, fingers_cur, deadline, cancelled=None):
         gd, ck = self.gd, self.checker
         g = cand.tcp_in_object
@@ -610,6 +672,8 @@ class TaskPlanner:
             transport = free_motion.plan(lift[-1], descend[-1], self._valid(closed_f), self.arm.chain.lower,
                                          self.arm.chain.upper, budget, self.cfg.joint_step,
                                          cancelled=cancelled, valid_batch=self._valid_batch(closed_f))
+            short = (None, None, None) if transport is None else \
+                self._shortcut(lift, descend[::-1], self._valid_batch(closed_f))
         finally:
             ck.detach(obj.id, t_obj)
         if transport is None:
@@ -620,9 +684,9 @@ class TaskPlanner:
             ("gripper", "open", pick, fingers_cur, open_f),
             ("arm", "approach", pick, approach[::-1]),
             ("gripper", "close", pick, open_f, closed_f),
-            ("arm", "lift", pick, lift),
-            ("arm", "transport", place, free_motion.densify(transport, self.cfg.path_step)),
-            ("arm", "place", place, descend[::-1]),
+            ("arm", "lift", pick, lift, short[0]),
+            ("arm", "transport", place, free_motion.densify(transport, self.cfg.path_step), short[1]),
+            ("arm", "place", place, descend[::-1], short[2]),
             ("gripper", "release", place, closed_f, open_f),
             ("arm", "retreat", place, retreat),
         ]
