@@ -23,7 +23,7 @@ def plan(cell, **kw):
 
 @pytest.fixture(scope="module")
 def gp8_plans():
-    return plan("gp8"), plan("gp8", straight_keep="auto")
+    return plan("gp8", straight_keep=None), plan("gp8")
 
 
 def figures(planner, result):
@@ -34,7 +34,7 @@ def figures(planner, result):
 def test_auto_keeps_the_grasp_depth_and_the_program_is_shorter_and_verified(gp8_plans):
     (p0, r0), (p1, r1) = gp8_plans
     assert r0.code == 1 and r1.code == 1, (r0.message, r1.message)
-    assert p0.straight_keep is None
+    assert p0.straight_keep is None and PlannerConfig().straight_keep == "auto"
     assert p1.straight_keep == pytest.approx(p1.gd.grasp_max_depth + 0.002)
     f0, f1 = figures(p0, r0), figures(p1, r1)
     assert f1.duration < f0.duration - 0.3, (f0.duration, f1.duration)
@@ -105,7 +105,7 @@ def test_a_bad_keep_is_refused_by_name():
 
 
 def test_irb1600_plans_with_shortcuts_too():
-    p0, r0 = plan("irb1600")
+    p0, r0 = plan("irb1600", straight_keep=None)
     p1, r1 = plan("irb1600", straight_keep="auto")
     assert r1.code == 1, r1.message
     assert figures(p1, r1).duration < figures(p0, r0).duration - 0.5

@@ -13,7 +13,10 @@ the straight joint line between two planned points replaces the stretch between 
   contacts of the planner's verification (the held object on its support while lifting and
   placing) and the objects where the task has put them (attached between grasp and release),
 - and it keeps the planner's clearance: nowhere closer to the scene than the planned stretch
-  came, or than `clearance` where the plan kept more (less `slack`).
+  came, or than `clearance` where the plan kept more (less `slack`). The planned stretch is
+  its points joined by joint lines (as a controller interpolates them), so what it kept is
+  measured on those lines too, not only at the points: a plan passing an obstacle between
+  two points kept what it came to there.
 
 Otherwise the stretch is split at the planned point farthest from the line. Every gripper
 action (open, close, release) and every stage boundary is a via point; the arm stops at the
@@ -326,15 +329,27 @@ class Reducer:
 
     # the stages ---------------------------------------------------------------------------
     def _planned_clearance(self, a, b, allowed):
-        """Smallest clearance of the planned points a..b under the stage's rules (computed
-        once per stage: a boundary point counts under each of its stages' rules)."""
-        first, d = self._stage_d
-        return float(d[a - first:b - first + 1].min())
+        """Smallest clearance of the planned stretch a..b (its points and the joint lines
+        between them) under the stage's rules (computed once per stage: a boundary point
+        counts under each of its stages' rules)."""
+        first, d, chords = self._stage_d
+        out = float(d[a - first:b - first + 1].min())
+        if b > a:
+            out = min(out, float(chords[a - first:b - first].min()))
+        return out
 
     def _begin_stage(self, a, b, allowed):
         d, _ = self.scene.clearances(self.q[a:b + 1], self.names, allowed)
-        self._stage_d = (a, d)
+        # between two points nearer than the cap the plan's line may come nearer still
+        chords = np.full(max(0, b - a), np.inf)
+        for i in np.flatnonzero((d[:-1] < self.scene.cap) & (d[1:] < self.scene.cap)):
+            line, _ = self._line(self.q[a + i], self.q[a + i + 1])
+            if len(line) > 2:
+                chords[i] = float(self.scene.clearances(line[1:-1], self.names, allowed)[0].min())
+        self._stage_d = (a, d, chords)
         self.dplan[a:b + 1] = np.fmin(self.dplan[a:b + 1], d)
+        if len(chords):
+            self.dplan[a:b] = np.fmin(self.dplan[a:b], chords)
 
     def _chord(self, a, b, kind, allowed):
         """(None, info) if the line a -> b may replace the plan, else (why, split point)."""

@@ -30,7 +30,7 @@ class PlannerConfig:
     blend: bool = False                    # round the corners between gripper actions (blending.py)
     max_blend: float = 0.1                 # rad of joint-space arc a blend may take either side of a corner
     blend_zone: float = 0.02               # m: a blend leaves a straight stage only this near its free end
-    straight_keep: object = None           # m of a straight stage kept straight next to the gripper action,
+    straight_keep: object = "auto"         # m of a straight stage kept straight next to the gripper action,
                                            # beyond it a joint-space shortcut when faster; "auto": the
                                            # grasp's deepest finger overlap + KEEP_MARGIN; None: whole lines
     gripper_acceleration: float = 0.5      # m/s^2 for the finger joints
