@@ -74,6 +74,8 @@ class WorldObject:
     id: str
     pose: np.ndarray
     shapes: list
+    type: str = ""              # what it is (CollisionObject.type.key), for MTDF rule descriptors
+    color: str = ""             # a colour name (mtdf.COLOR_NAMES) or ""
 
 
 @dataclass
