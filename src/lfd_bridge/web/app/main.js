@@ -1266,6 +1266,37 @@ window.lfdTwin = {
     const m = linkPose(S.robot, link);
     return [m.elements[12], m.elements[13], m.elements[14]];
   },
+  // what is drawn for a link, without its child links: meshes, their triangles and vertices,
+  // the box around the vertices in the ROS frame (base_link), and any lights or cameras
+  linkVisuals(name) {
+    const link = S.robot && S.robot.link(name);
+    if (!link) return null;
+    S.robot.root.updateMatrixWorld(true);
+    const toRos = new THREE.Matrix4().copy(world.matrixWorld).invert();
+    const others = new Set([...S.robot.links.values()].filter((l) => l !== link));
+    const out = { meshes: 0, triangles: 0, vertices: 0, lights: 0, cameras: 0, box: null };
+    const box = new THREE.Box3();
+    const v = new THREE.Vector3();
+    const visit = (o) => {
+      if (others.has(o)) return;                     // a child link: its own visuals
+      if (o.isLight) out.lights += 1;
+      if (o.isCamera) out.cameras += 1;
+      if (o.isMesh && o.geometry && o.geometry.attributes.position) {
+        const pos = o.geometry.attributes.position;
+        const m = new THREE.Matrix4().multiplyMatrices(toRos, o.matrixWorld);
+        out.meshes += 1;
+        out.vertices += pos.count;
+        out.triangles += (o.geometry.index ? o.geometry.index.count : pos.count) / 3;
+        for (let i = 0; i < pos.count; i++) box.expandByPoint(v.fromBufferAttribute(pos, i).applyMatrix4(m));
+      }
+      for (const c of o.children) visit(c);
+    };
+    visit(link);
+    if (!box.isEmpty()) out.box = [box.min.toArray(), box.max.toArray()];
+    return out;
+  },
+  // the lights of the whole scene (the page's own: a hemisphere light and the sun)
+  lights() { const out = []; scene.traverse((o) => { if (o.isLight) out.push(o.type); }); return out; },
   objects() { return [...S.objects.values()].map((o) => ({ id: o.id, movable: o.movable })); },
   pose(id) {
     const o = S.objects.get(id);

@@ -40,12 +40,35 @@ const stlLoader = new STLLoader();
 const daeLoader = new ColladaLoader();
 const meshCache = new Map();
 
+// A COLLADA file made with a modelling tool often brings that tool's camera and lamps (each
+// of the KR 6's files has Blender's): rviz draws only the geometry, and so does the page (a
+// lamp per link would light the scene anew and cost every frame). A light or camera with
+// child nodes leaves an empty group with its transform in its place.
+function geometryOnly(scene) {
+  const drop = [];
+  scene.traverse((o) => { if (o !== scene && (o.isLight || o.isCamera)) drop.push(o); });
+  for (const o of drop) {
+    const parent = o.parent;
+    if (o.children.length) {
+      const keep = new THREE.Group();
+      keep.name = o.name;
+      keep.position.copy(o.position);
+      keep.quaternion.copy(o.quaternion);
+      keep.scale.copy(o.scale);
+      for (const c of [...o.children]) keep.add(c);
+      parent.add(keep);
+    }
+    parent.remove(o);
+  }
+  return scene;
+}
+
 function loadMesh(url) {
   if (!meshCache.has(url)) {
     meshCache.set(url, new Promise((resolve, reject) => {
       const lower = url.toLowerCase();
       if (lower.endsWith('.stl')) stlLoader.load(url, (g) => resolve({ geometry: g }), undefined, reject);
-      else if (lower.endsWith('.dae')) daeLoader.load(url, (c) => resolve({ scene: c.scene }), undefined, reject);
+      else if (lower.endsWith('.dae')) daeLoader.load(url, (c) => resolve({ scene: geometryOnly(c.scene) }), undefined, reject);
       else reject(new Error(`unsupported mesh ${url}`));
     }));
   }
