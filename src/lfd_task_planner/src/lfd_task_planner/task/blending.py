@@ -237,6 +237,12 @@ class Program:
         self.items.append(("arm", stage, keyframe, np.asarray(path, float),
                            None if short is None else np.asarray(short, float)))
 
+    def timed(self, stage, keyframe, ts, q, qd, qdd):
+        """An arm stage timed by its keyframe kind (a held object's path at its speed), at rest
+        at both ends: it separates sections like a gripper action."""
+        self.items.append(("timed", stage, keyframe, np.asarray(ts, float), np.asarray(q, float),
+                           np.asarray(qd, float), np.asarray(qdd, float)))
+
     def gripper(self, stage, keyframe, f_from, f_to, event=None):
         """event: None, or (kind, object, link) made at the action's end (attach/detach)."""
         self.items.append(("gripper", stage, keyframe, np.asarray(f_from, float), np.asarray(f_to, float), event))
@@ -253,7 +259,7 @@ class Program:
             if run:
                 out.append(("arm", run))
                 run = []
-            out.append(("gripper", item))
+            out.append((item[0], item))
         if run:
             out.append(("arm", run))
         return out
@@ -405,6 +411,10 @@ class Program:
         self._run_of = {sid: content for sid, (kind, content) in enumerate(sections) if kind == "arm"}
         events, where = [], []
         for sid, (kind, content) in enumerate(sections):
+            if kind == "timed":
+                _, stage, kf, ts, q, qd, qdd = content
+                b.append(ts, q, qd, qdd, self.arm_cols, kf.index, kf.type, kf.object, stage)
+                continue
             if kind == "gripper":
                 _, stage, kf, f_from, f_to, event = content
                 if np.abs(f_to - f_from).max() > 1e-9:

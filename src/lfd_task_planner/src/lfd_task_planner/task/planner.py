@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import error_codes as ec
-from . import blending, free_motion, joint_limits, timing
+from . import blending, episode, free_motion, joint_limits, timing
 from .cartesian import straight_line
 from .grasps import score, shape_grasps
 from ..collision.placement import check_place
@@ -51,6 +51,20 @@ class PlannerConfig:
 
 
 KEEP_MARGIN = 0.002       # m beyond grasp_max_depth: the fingertips are clear of the object
+
+
+def episodes(keyframes):
+    """The task's keyframes in holdings: each from a pick up to the place or release that ends it
+    (the MTDF reader guarantees the order)."""
+    out, cur = [], []
+    for kf in keyframes:
+        cur.append(kf)
+        if kf.type in ("place", "release"):
+            out.append(cur)
+            cur = []
+    if cur:
+        out.append(cur)
+    return out
 
 
 class PlanningFailure(Exception):
@@ -235,30 +249,42 @@ class TaskPlanner:
         poses = {k: v.pose.copy() for k, v in objects.items()}
         targets = []
         count = len(task.keyframes)
-        for i in range(0, count, 2):
-            pick, place = task.keyframes[i], task.keyframes[i + 1]
+        for ep in episodes(task.keyframes):
+            pick, end = ep[0], ep[-1]
             if feedback:
-                feedback(i, count, "pick", f"planning pick of '{pick.object}'")
+                feedback(pick.index, count, "pick", f"planning pick of '{pick.object}'")
             obj = objects[pick.object]
-            t_place = origin @ pose_to_matrix(place.position, place.orientation)
-            self._check_place(place, obj, t_place, objects, poses)
-            plan, releases = self._plan_keyframes(pick, place, obj, objects, poses, t_place, q_arm, fingers,
-                                                  deadline, cancelled)
-            targets.extend((place.object, t) for t in releases)
+            if [k.type for k in ep] == ["pick", "place"]:
+                place = end
+                t_place = origin @ pose_to_matrix(place.position, place.orientation)
+                self._check_place(place, obj, t_place, objects, poses)
+                plan, releases = self._plan_keyframes(pick, place, obj, objects, poses, t_place, q_arm, fingers,
+                                                      deadline, cancelled)
+                t_final = t_place
+            else:
+                if end.type == "place":
+                    self._check_place(end, obj, origin @ pose_to_matrix(end.position, end.orientation), objects,
+                                      poses)
+                plan, releases, t_final = episode.plan_episode(self, ep, obj, poses, origin, q_arm, fingers,
+                                                               deadline, cancelled)
+            targets.extend((end.object, t) for t in releases)
             self._shortcut_to_pregrasp(program, plan, fingers)
             # arm stages blend into one motion until a gripper action forces a stop (blending.py)
             for piece in plan:
                 if piece[0] == "arm":
                     program.arm(piece[1], piece[2], piece[3], piece[4] if len(piece) > 4 else None)
                     continue
+                if piece[0] == "timed":
+                    program.timed(*piece[1:])
+                    continue
                 _, stage, kf, f_from, f_to = piece
                 event = ("attach" if stage.endswith("close") else "detach" if stage.endswith("release") else None)
                 program.gripper(stage, kf, f_from, f_to, event and (event, kf.object, self.attach_link))
             q_arm, fingers = plan[-1][3][-1], self._open()
-            poses[pick.object] = t_place
-            self.checker.move_object(pick.object, t_place)
+            poses[pick.object] = t_final
+            self.checker.move_object(pick.object, t_final)
             if feedback:
-                feedback(i + 1, count, "place", f"placed '{place.object}'")
+                feedback(end.index, count, end.type, f"{end.type}d '{end.object}'")
         if self.cfg.return_to_start and count:
             piece = self._return_home(q_arm, q_home, fingers, task.keyframes[-1], deadline, cancelled)
             program.arm(piece[1], piece[2], piece[3])

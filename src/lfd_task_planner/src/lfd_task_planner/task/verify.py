@@ -8,6 +8,7 @@ import numpy as np
 from ..transforms import invert, rotation_angle_between
 
 CONTACT_STAGES = ("close", "release")
+HELD_STAGES = ("trajectory", "articulate", "insert")    # the held object may touch what it moves along
 
 
 class Finding(str):
@@ -99,6 +100,15 @@ def _stage_of(traj):
     return stage
 
 
+def _segment_of(traj):
+    """Per point, (first, last) point of its segment."""
+    out = [(0, 0)] * len(traj.times)
+    for seg in traj.segments:
+        for k in range(seg.first_point, seg.last_point + 1):
+            out[k] = (seg.first_point, seg.last_point)
+    return out
+
+
 def _motion_arrays(tf, links):
     """Per link: how far its origin moves and how much it turns between consecutive points."""
     out = {}
@@ -154,6 +164,7 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
     base = np.max([motion[l][0] + radii[l] * motion[l][1] for l in links], axis=0) if links else \
         np.zeros(len(traj.times) - 1)
     stage = _stage_of(traj)
+    segment = _segment_of(traj)
     kind_of = [s.removeprefix("regrasp_") for s in stage]     # a regrasp's stages act as their kind
     by_index = {}
     for e in events:
@@ -180,11 +191,17 @@ def _replay(traj, events, model, world, places, gripper_links, max_motion, suppo
         n = max(1, int(np.ceil(worst / max_motion)))
         kind = kind_of[k]
         nxt = next((d for d in detaches if d >= k), None) if kind in ("place", "release") else None
-        key = (kind, nxt)
+        key = (kind, nxt, segment[k] if kind in HELD_STAGES else None)
         if key not in allowed_sets:          # the same for every point until the world changes
             allowed = set()
             if kind == "lift":
                 allowed |= pick_support
+            elif kind in HELD_STAGES:        # what the held object touches along its path
+                first, last = segment[k]
+                for obj, (link, to_obj, _) in held.items():
+                    for i in sorted(set(range(first - 1, last + 1, 3)) | {last}):
+                        allowed |= {(obj, o) for o in world.objects_near(obj, tf[link][i] @ to_obj,
+                                                                         support_distance)}
             elif nxt is not None:
                 if nxt not in place_support:
                     obj_id, t_target = places[nxt]
