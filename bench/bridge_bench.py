@@ -104,7 +104,7 @@ def main():
 
     from lfd_demo import usecase
     from lfd_demo.processes import Node, RosMaster
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
 
     master = RosMaster().start()
     os.environ.update({k: v for k, v in master.env().items()

@@ -47,7 +47,7 @@ PAD = 0.005
 
 def primitive_urdf(source, target):
     """The arm's URDF with each collision mesh replaced by its padded bounding box."""
-    from lfd_task_planner.robot_model import RobotModel, expand_xacro, resolve_uri
+    from lfd_task_planner.description.model import RobotModel, expand_xacro, resolve_uri
     import trimesh
     text = source.read_text() if source.suffix == ".urdf" else expand_xacro(source)
     root = ET.fromstring(text)
@@ -92,8 +92,8 @@ def run_command(source, name, out_dir, env):
 
 def certified_fraction(folder):
     """Share of the pair tests that the certified regions answered (one in-process run)."""
-    from lfd_task_planner import cell, cell_setup
     from lfd_task_planner.collision import CollisionChecker
+    from lfd_task_planner.description import cell, cell_setup
     files = cell.locate(folder)
     robot, _ = files.load()
     stats = {}
@@ -104,9 +104,9 @@ def certified_fraction(folder):
 
 def fk_ik(folder, reference_urdf, rng):
     """(largest FK difference to the reference URDF, IK successes of 2000)."""
-    from lfd_task_planner import cell
+    from lfd_task_planner.description import cell
+    from lfd_task_planner.description.model import RobotModel
     from lfd_task_planner.kinematics import ArmKinematics
-    from lfd_task_planner.robot_model import RobotModel
     robot, _ = cell.locate(folder).load()
     ref = RobotModel.from_xml(reference_urdf)
     lo, hi = ref.limits()

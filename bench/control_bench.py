@@ -183,7 +183,7 @@ def rate_run(probe, seconds):
 
 def gp8_joints():
     from lfd_robot_control.joints import JointSet
-    from lfd_task_planner.robot_model import RobotModel, expand_xacro
+    from lfd_task_planner.description.model import RobotModel, expand_xacro
     model = RobotModel.from_xml(expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro"))
     names = yaml.safe_load((REPO / "robots/gp8/config/joint_names.yaml").read_text())["controller_joint_names"]
     return JointSet.from_model(model, names)
@@ -191,11 +191,11 @@ def gp8_joints():
 
 def protocol_pair(protocol, joints, **ctl_kw):
     """(controller, back-end, server, clock of the controller's records) on loopback."""
-    from lfd_robot_control.abb_controller import AbbController
-    from lfd_robot_control.motoros_controller import MotorosController
     from lfd_robot_control.protocols import PROTOCOLS
     from lfd_robot_control.server import ControlServer
-    from lfd_robot_control.sm_controller import SimController
+    from lfd_robot_control.simulated.abb_rapid import AbbController
+    from lfd_robot_control.simulated.motoros import MotorosController
+    from lfd_robot_control.simulated.ros_industrial import SimController
     be_kw = ctl_kw.pop("backend", {})
     if protocol in ("ros_industrial", "ros_industrial_download"):
         ctl, clock = SimController(6, motion_port=0, state_port=0, rate=RATE, **ctl_kw).start(), time.time
@@ -386,7 +386,7 @@ def main():
         return
 
     from lfd_demo.processes import Node, RosMaster, free_port
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
 
     master = RosMaster().start()
     os.environ.update({k: v for k, v in master.env().items() if k.startswith("ROS_")})

@@ -131,8 +131,8 @@ IK_HEADERS = ["solver", "N", "success %", "median µs", "p99 µs", "max µs",
 # ----------------------------------------------------------------------------- the cells
 class Cell:
     def __init__(self, name, n_poses, seed):
+        from lfd_task_planner.description.model import RobotModel, expand_xacro
         from lfd_task_planner.kinematics import ArmKinematics
-        from lfd_task_planner.robot_model import RobotModel, expand_xacro
         self.name = name
         self.xml = expand_xacro(CELLS[name])
         self.model = RobotModel.from_xml(self.xml)
@@ -493,8 +493,8 @@ def make_boxes(cell, rng):
 def section_collision(cells, args):
     """Configuration checks per second for each cell among ten boxes (the cell's SRDF
     allowed pairs applied), one configuration per call and in batches."""
-    from lfd_task_planner import srdf
     from lfd_task_planner.collision import CollisionChecker
+    from lfd_task_planner.description import srdf
     out("## 3. Collision checks per second (robot among ten boxes, SRDF pairs disabled)")
     out()
     rows, rates, errors = [], {}, []

@@ -171,10 +171,10 @@ def mesh_planner(cell, support_dir):
     `support_dir` holds the ROS-Industrial support packages): the geometric truth a
     failure is checked against."""
     from lfd_demo import usecase
-    from lfd_task_planner import srdf
+    from lfd_task_planner.description import srdf
     from lfd_task_planner.task.grasps import GraspData
     from lfd_task_planner.kinematics import ArmKinematics
-    from lfd_task_planner.robot_model import RobotModel
+    from lfd_task_planner.description.model import RobotModel
     from lfd_task_planner.task import TaskPlanner
     os.environ["ROS_PACKAGE_PATH"] = f"{support_dir}:{os.environ.get('ROS_PACKAGE_PATH', '')}"
     xacro, srdf_path, grasp = usecase.cell_paths(cell)

@@ -24,7 +24,7 @@ def main():
     args = ap.parse_args()
 
     from lfd_demo.processes import Node, RosMaster
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
 
     master = RosMaster().start()
     os.environ.update({k: v for k, v in master.env().items() if k.startswith("ROS_")})

@@ -64,7 +64,7 @@ def main():
         args.plans, args.every = 1000, 100
     from lfd_demo import usecase
     from lfd_demo.processes import Node, RosMaster
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
 
     xacro, srdf, grasp = usecase.cell_paths(args.cell)
     ns = f"/{args.cell}"

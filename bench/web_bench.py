@@ -41,7 +41,7 @@ def start_cell(tmp):
     import rospy
     import yaml
     from lfd_demo.processes import Node, RosMaster
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
     (tmp / "ros").mkdir(parents=True, exist_ok=True)
     master = RosMaster(log_dir=tmp / "ros").start()
     os.environ.update({k: v for k, v in master.env().items() if k.startswith("ROS_")})

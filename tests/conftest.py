@@ -27,7 +27,7 @@ def gp8_joints():
     joint_names.yaml, then the fingers)."""
     import yaml
     from lfd_robot_control.joints import JointSet
-    from lfd_task_planner.robot_model import RobotModel, expand_xacro
+    from lfd_task_planner.description.model import RobotModel, expand_xacro
     model = RobotModel.from_xml(expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro"))
     names = yaml.safe_load((REPO / "robots/gp8/config/joint_names.yaml").read_text())["controller_joint_names"]
     return JointSet.from_model(model, names)

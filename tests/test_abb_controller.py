@@ -1,6 +1,6 @@
-"""The simulated ABB RAPID server (lfd_robot_control.abb_controller), ROS-free, over loopback
+"""The simulated ABB RAPID server (lfd_robot_control.simulated.abb_rapid), ROS-free, over loopback
 sockets. Every frame is packed and parsed here with `struct` at the byte offsets of
-vendor_drivers.md section 1 / protocols.md 2.5 (never through simple_message.Codec), so the
+vendor_drivers.md section 1 / protocols.md 2.5 (never through ros_industrial.message.Codec), so the
 layouts are checked independently of our codec. Timing tests use a hand-driven clock where they
 can (exact), the real clock where the point is real time."""
 import logging
@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from polling import wait_for
 
-from lfd_robot_control.abb_controller import AbbController
+from lfd_robot_control.simulated.abb_rapid import AbbController
 
 # wire constants, written out here on purpose (not imported from simple_message)
 TOPIC, REQUEST, REPLY_COMM = 1, 2, 3
@@ -229,7 +229,7 @@ def test_topic_messages_are_never_answered(make, connect):
 def test_ping_and_other_types_get_no_reply_and_the_connection_stays_usable(make, connect, caplog):
     ctl = make()
     raw = connect(ctl.motion_port)
-    with caplog.at_level(logging.WARNING, "lfd_robot_control.abb_controller"):
+    with caplog.at_level(logging.WARNING, "lfd_robot_control.simulated.abb_rapid"):
         raw.send(frame(PING, REQUEST))
         raw.send(frame(JOINT_POSITION, REQUEST, struct.pack("<i10f", 0, *[0.0] * 10)))
         raw.send(frame(STATUS, REQUEST, struct.pack("<7i", 1, 0, 0, 0, 0, 2, 1)))
@@ -368,7 +368,7 @@ def test_150_points_run_100_and_drop_50(make, connect, caplog):
     clock = Clock()
     ctl = make(clock=clock)
     pts = [([0.01 * (k + 1)], 0.05) for k in range(150)]
-    with caplog.at_level(logging.WARNING, "lfd_robot_control.abb_controller"):
+    with caplog.at_level(logging.WARNING, "lfd_robot_control.simulated.abb_rapid"):
         connect(ctl.motion_port).send(download(pts))
         received(ctl, 150)
     assert ctl.dropped_points == 50
@@ -658,7 +658,7 @@ def test_constructor_checks(make):
 
 
 def test_main_listens_and_stops_on_sigterm(connect):
-    proc = subprocess.Popen([sys.executable, "-m", "lfd_robot_control.abb_controller",
+    proc = subprocess.Popen([sys.executable, "-m", "lfd_robot_control.simulated.abb_rapid",
                              "--motion-port", "0", "--state-port", "0", "--joints", "3",
                              "--initial", "0.5,0,0", "--max-points", "2", "--max-speed", "1.0"],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)

@@ -17,7 +17,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def gp8_model():
     from lfd_demo import usecase
-    from lfd_task_planner.robot_model import RobotModel
+    from lfd_task_planner.description.model import RobotModel
     return RobotModel.from_file(usecase.cell_paths("gp8")[0])
 
 

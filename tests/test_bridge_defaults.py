@@ -20,7 +20,7 @@ import yaml
 
 from lfd_bridge.client import BridgeError, ConnectorClient, RecorderClient
 from lfd_demo.processes import Node
-from lfd_task_planner.robot_model import expand_xacro
+from lfd_task_planner.description.model import expand_xacro
 from polling import wait_until, bound_port
 
 REPO = Path(__file__).resolve().parents[1]

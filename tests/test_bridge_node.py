@@ -13,7 +13,7 @@ import pytest
 from lfd_bridge.client import BridgeError, ConnectorClient, RecorderClient, pose_msg
 from lfd_demo import usecase
 from lfd_demo.processes import Node
-from lfd_task_planner.robot_model import expand_xacro
+from lfd_task_planner.description.model import expand_xacro
 from polling import wait_until, bound_port
 
 REPO = Path(__file__).resolve().parents[1]

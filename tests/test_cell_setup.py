@@ -1,5 +1,5 @@
-"""Tests of the automated MoveIt Setup Assistant step: lfd_task_planner.srdf,
-lfd_task_planner.cell_setup and the generate_cell command; no ROS master.
+"""Tests of the automated MoveIt Setup Assistant step: lfd_task_planner.description.srdf,
+lfd_task_planner.description.cell_setup and the generate_cell command; no ROS master.
 
 The support-package tests (real meshes) need ../shared/ros-industrial and are skipped
 without it.
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import yaml
 
-from lfd_task_planner import cell_setup, srdf
 from lfd_task_planner.collision import CollisionChecker
-from lfd_task_planner.robot_model import RobotModel
+from lfd_task_planner.description import cell_setup, srdf
+from lfd_task_planner.description.model import RobotModel
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
@@ -287,7 +287,7 @@ def _brute_force_reasons(checker, model, samples, seed):
 
 @pytest.mark.parametrize("memo_cost", [cell_setup.MEMO_COST, 0.0], ids=["default", "every_pair_certified"])
 def test_classification_equals_testing_every_sample(memo_cost):
-    """The certified regions (link_cover.PairMemo) only skip FCL calls: the reasons are
+    """The certified regions (joint_space_cover.PairMemo) only skip FCL calls: the reasons are
     those of FCL on every pair and sample, also when every pair gets regions."""
     model = RobotModel.from_file(REPO / "robots/gp8/urdf/gp8_cell.xacro")
     stats = {}
@@ -311,7 +311,7 @@ def test_classification_with_meshes_equals_testing_every_sample():
 
 def _kr6_with_gripper():
     import tempfile
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "kr6.xacro"
         path.write_text('<robot name="kr6" xmlns:xacro="http://ros.org/wiki/xacro">'

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from lfd_task_planner import srdf
 from lfd_task_planner.collision import CollisionChecker, CollisionError, geometry_distance, make_geometry
-from lfd_task_planner.robot_model import RobotModel
+from lfd_task_planner.description import srdf
+from lfd_task_planner.description.model import RobotModel
 from lfd_task_planner.transforms import make_transform
 
 REPO = Path(__file__).resolve().parents[1]

@@ -21,7 +21,7 @@ from polling import wait_for
 import yaml
 
 from lfd_demo.processes import free_port
-from lfd_task_planner.robot_model import expand_xacro
+from lfd_task_planner.description.model import expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 CONTROLLER_JOINTS = yaml.safe_load((REPO / "robots/gp8/config/joint_names.yaml").read_text())["controller_joint_names"]
@@ -266,7 +266,7 @@ def test_use_case_trajectory_from_the_planner(control_server):
     assert wait_for(lambda: np.allclose(r.position(), end, atol=1e-9), traj.times[-1] + 5.0, step=0.05)
     took = time.monotonic() - t0
     assert traj.times[-1] - 0.1 < took < traj.times[-1] + 1.0                # real time
-    from lfd_task_planner.robot_model import RobotModel
+    from lfd_task_planner.description.model import RobotModel
     model = RobotModel.from_xml(r.rospy.get_param("/rc_uc/robot_description"))
     lo = np.array([model.joints[n].lower for n in JOINTS]) - 1e-9
     hi = np.array([model.joints[n].upper for n in JOINTS]) + 1e-9
@@ -360,7 +360,7 @@ def test_simple_message_backend_end_to_end(control_server, rosrun, tmp_path):
 
 
 def start_controller(mp, sp, record):
-    proc = subprocess.Popen([sys.executable, "-m", "lfd_robot_control.sm_controller", "--motion-port", str(mp),
+    proc = subprocess.Popen([sys.executable, "-m", "lfd_robot_control.simulated.ros_industrial", "--motion-port", str(mp),
                              "--state-port", str(sp), "--rate", "200", "--buffer", "4", "--record", str(record)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     lines = []

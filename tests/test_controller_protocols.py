@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 from polling import wait_for
 
-from lfd_robot_control import simple_message as sm
-from lfd_robot_control.abb_client import AbbBackend
+from lfd_robot_control.abb_rapid.client import AbbBackend
 from lfd_robot_control.protocols import PROTOCOLS, make_backend
+from lfd_robot_control.ros_industrial import message as sm
+from lfd_robot_control.ros_industrial.download import DownloadBackend
+from lfd_robot_control.ros_industrial.streaming import (ERROR_CONNECTION_LOST, ERROR_NO_REPLY, ERROR_NOT_CONNECTED,
+                                                        ERROR_REFUSED, SimpleMessageBackend)
 from lfd_robot_control.server import ControlServer
-from lfd_robot_control.sm_client import (ERROR_CONNECTION_LOST, ERROR_NO_REPLY, ERROR_NOT_CONNECTED,
-                                         ERROR_REFUSED, SimpleMessageBackend)
-from lfd_robot_control.sm_controller import SimController
-from lfd_robot_control.sm_download import DownloadBackend
+from lfd_robot_control.simulated.ros_industrial import SimController
 
 REPO = Path(__file__).resolve().parents[1]
 FAST = dict(backoff_initial=0.05, backoff_max=0.3, reply_timeout=1.0)
@@ -204,7 +204,7 @@ def test_protocol_table_and_settings_are_checked(joints):
 # --- ABB RAPID server ------------------------------------------------------------------------
 
 def abb(closing, **kw):
-    from lfd_robot_control.abb_controller import AbbController
+    from lfd_robot_control.simulated.abb_rapid import AbbController
     kw.setdefault("state_period", 0.02)
     return closing(AbbController(6, motion_port=kw.pop("motion_port", 0), state_port=kw.pop("state_port", 0),
                                  **kw).start())
@@ -318,7 +318,7 @@ def test_abb_j23_coupling_and_motion_errors_reach_robot_status(closing, joints):
 
 
 def test_abb_controller_killed_mid_trajectory_then_restarted(closing, joints, caplog):
-    from lfd_robot_control.abb_controller import AbbController
+    from lfd_robot_control.simulated.abb_rapid import AbbController
     caplog.set_level(logging.ERROR, logger="lfd_robot_control")
     ctl = AbbController(6, motion_port=0, state_port=0, state_period=0.02).start()
     ports = dict(motion_port=ctl.motion_port, state_port=ctl.state_port)
@@ -343,7 +343,7 @@ def test_abb_controller_killed_mid_trajectory_then_restarted(closing, joints, ca
 # --- MotoROS -----------------------------------------------------------------------------------
 
 def motoros(closing, **kw):
-    from lfd_robot_control.motoros_controller import MotorosController
+    from lfd_robot_control.simulated.motoros import MotorosController
     kw.setdefault("state_period", 0.01)
     kw.setdefault("servo_on_delay", 0.02)
     return closing(MotorosController(6, motion_port=kw.pop("motion_port", 0), state_port=kw.pop("state_port", 0),
@@ -351,7 +351,7 @@ def motoros(closing, **kw):
 
 
 def moto_backend(closing, joints, ctl, enable=True, **kw):
-    from lfd_robot_control.motoman_client import MotomanBackend
+    from lfd_robot_control.motoros.client import MotomanBackend
     b, server = connect(closing, MotomanBackend, joints, ctl, **kw)
     if enable:
         ok, msg = b.enable()
@@ -364,7 +364,7 @@ def points(ctl, msg_type=sm.JOINT_TRAJ_PT_FULL):
 
 
 def commands(ctl):
-    from lfd_robot_control import motoman_message as mm
+    from lfd_robot_control.motoros import message as mm
     return [mm.COMMANDS.get(r["command"], r["command"]) for r in ctl.received if r["msg_type"] == mm.MOTO_MOTION_CTRL]
 
 
@@ -427,7 +427,7 @@ def test_motoros_derives_velocities_and_names_a_refused_start_point(closing, joi
 
 def test_motoros_busy_forever_aborts_and_stops(closing, joints, caplog):
     caplog.set_level(logging.ERROR, logger="lfd_robot_control")
-    from lfd_robot_control.sm_client import ERROR_BUSY_TIMEOUT
+    from lfd_robot_control.ros_industrial.streaming import ERROR_BUSY_TIMEOUT
     ctl = motoros(closing, queue_size=25)
     b, server = moto_backend(closing, joints, ctl, busy_margin=0.3)
     t, pos = ramp(b.state().positions, 0.3, 2.0, 21)
@@ -486,7 +486,7 @@ def test_motoros_stop_motion_confirmed_at_once_trajectory_mode_stays(closing, jo
 
 
 def test_motoros_controller_killed_mid_trajectory_then_restarted(closing, joints):
-    from lfd_robot_control.motoros_controller import MotorosController
+    from lfd_robot_control.simulated.motoros import MotorosController
     ctl = MotorosController(6, motion_port=0, state_port=0, io_port=0, state_period=0.01,
                             servo_on_delay=0.02).start()
     ports = dict(motion_port=ctl.motion_port, state_port=ctl.state_port)

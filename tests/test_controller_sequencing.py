@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from polling import wait_for
 
-from lfd_robot_control import simple_message as sm
-from lfd_robot_control.abb_client import RAPID_SKIP_TOLERANCE, AbbBackend
-from lfd_robot_control.motoman_client import whole_milliseconds
-from lfd_robot_control.sm_client import ERROR_NOT_AT_END, SimpleMessageBackend
+from lfd_robot_control.abb_rapid.client import RAPID_SKIP_TOLERANCE, AbbBackend
+from lfd_robot_control.motoros.client import whole_milliseconds
+from lfd_robot_control.ros_industrial import message as sm
+from lfd_robot_control.ros_industrial.streaming import ERROR_NOT_AT_END, SimpleMessageBackend
 from lfd_robot_control.waypoints import chunks
 from test_controller_protocols import (abb, closing, connect, fault_code, generic, joints,  # noqa: F401
                                        moto_backend, motoros, points, ramp, run, wave)

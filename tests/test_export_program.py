@@ -499,7 +499,8 @@ def test_settings_errors_name_the_key():
 # J3 = J3_urdf - J2_urdf) and the IRB 2400 (abb_driver J23_coupled: J3 = J3_urdf + J2_urdf).
 # The program's joint values are the controller's; the URDF's are recovered here by the
 # vendor's rule written out (not by the exporter's code), and separately through the cell's
-# controller.yaml with lfd_task_planner.joint_convention, whose FK must equal the plan's.
+# controller.yaml with lfd_task_planner.description.joint_convention, whose FK must equal the
+# plan's.
 SHARED_RI = REPO.parent / "shared" / "ros-industrial"
 COUPLED = {"lrmate": ("fanuc_lrmate200ic_support/urdf/lrmate200ic.xacro", -1.0, "J3 = J3_urdf - 1*J2_urdf"),
            "irb2400": ("abb_irb2400_support/urdf/irb2400.urdf", +1.0, "J3 = J3_urdf + 1*J2_urdf")}
@@ -509,8 +510,8 @@ COUPLED = {"lrmate": ("fanuc_lrmate200ic_support/urdf/lrmate200ic.xacro", -1.0, 
 def coupled(request, tmp_path_factory):
     if not SHARED_RI.is_dir():
         pytest.skip("../shared is absent")
-    from lfd_task_planner import cell as cells
-    from lfd_task_planner.cell_generator import write_cell
+    from lfd_task_planner.description import cell as cells
+    from lfd_task_planner.description.cell_generator import write_cell
     from lfd_task_planner.export import load_cell
     name = request.param
     saved = os.environ.get("ROS_PACKAGE_PATH", "")
@@ -570,7 +571,7 @@ def test_coupled_programs_write_the_controllers_joint_values(coupled, fmt):
     assert np.abs(plan_deg[:, 1]).max() > 10.0, "J2 moves: the coupling changes J3 by degrees"
     # FK of the cell's convention (controller.yaml) applied back equals the plan's FK; the raw
     # controller values taken as URDF values would put the TCP elsewhere
-    from lfd_task_planner.joint_convention import load as load_convention
+    from lfd_task_planner.description.joint_convention import load as load_convention
     conv = load_convention(coupled["folder"] / "config/controller.yaml")
     back = conv.from_controller(ctrl)
 

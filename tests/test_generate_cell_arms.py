@@ -150,7 +150,7 @@ def _reference_urdf(path, package_path):
 
 
 def _load(folder):
-    from lfd_task_planner import cell
+    from lfd_task_planner.description import cell
     files = cell.locate(folder)
     robot, grasp_text = files.load()
     return files, robot, grasp_text
@@ -159,7 +159,7 @@ def _load(folder):
 # ----------------------------------------------------------------------------- tests
 @pytest.mark.parametrize("name", list(ARMS))
 def test_cell_folder(cells, name):
-    from lfd_task_planner import srdf
+    from lfd_task_planner.description import srdf
     folder, seconds, printed = cells[name]
     print(f"{name}: generated in {seconds:.1f} s")   # a figure, not a bound: bench/ measures it
     files, robot, _ = _load(folder)
@@ -236,7 +236,8 @@ def test_inverse_kinematics_on_random_poses(cells, name):
 @pytest.mark.parametrize("name", list(ARMS))
 def test_use_case_plans_or_says_why(cells, name):
     from lfd_demo.usecase import workcell
-    from lfd_task_planner import cell, mtdf
+    from lfd_task_planner import mtdf
+    from lfd_task_planner.description import cell
     from lfd_task_planner.kinematics import ArmKinematics
     from lfd_task_planner.task import TaskPlanner
     from lfd_task_planner.task.grasps import GraspData
@@ -254,7 +255,7 @@ def test_use_case_plans_or_says_why(cells, name):
 
 
 def test_cells_are_found_by_folder_package_and_name(cells, package_path):
-    from lfd_task_planner import cell
+    from lfd_task_planner.description import cell
     folder = cells["kr6"][0]
     assert cell.locate(folder).xacro == folder.resolve() / "urdf/kr6_cell.xacro"
     saved = os.environ["ROS_PACKAGE_PATH"]
@@ -276,7 +277,7 @@ def test_generated_cell_runs_on_the_nodes(cells, rosrun, rospy_client, ros_maste
     from lfd_msgs.msg import PlanningSceneComponents
     from lfd_msgs.srv import (CmdJointTrajectory, GetPlanningScene, GetPositionIK, GetPositionIKRequest, StopMotion,
                               TaskPlanning)
-    from lfd_task_planner import cell
+    from lfd_task_planner.description import cell
     files = cell.locate(cells["kr6"][0])
     ns = "/kr6gen"
     for key, value in files.parameters().items():

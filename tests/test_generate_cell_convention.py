@@ -68,7 +68,7 @@ def generate(source, name, out, *extra):
 
 
 def convention(controller):
-    from lfd_task_planner.joint_convention import from_controller_yaml
+    from lfd_task_planner.description.joint_convention import from_controller_yaml
     return from_controller_yaml(controller)
 
 

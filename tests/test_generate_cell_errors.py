@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from lfd_task_planner import cell
-from lfd_task_planner.robot_model import RobotModel
+from lfd_task_planner.description import cell
+from lfd_task_planner.description.model import RobotModel
 
 REPO = Path(__file__).resolve().parents[1]
 GP8_MACRO = REPO / "robots/gp8/urdf/gp8_macro.xacro"

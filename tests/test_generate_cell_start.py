@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lfd_task_planner import cell, cell_setup, srdf
-from lfd_task_planner.robot_model import RobotModel, expand_xacro
+from lfd_task_planner.description import cell, cell_setup, srdf
+from lfd_task_planner.description.model import RobotModel, expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 GP8 = REPO / "robots/gp8"

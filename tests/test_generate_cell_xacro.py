@@ -1,7 +1,7 @@
 """Xacro compatibility (issue 13.2): descriptions using what current support packages use
 (xacro.load_yaml with !degrees / !radians, plain load_yaml, xacro.arg, $(eval), $(dirname),
 math. and python. namespaces, dotted YAML access, len, xacro.message) expand with the pinned
-xacro 1.13.3 and PyYAML 6 through robot_model.expand_xacro; failures are one line with the
+xacro 1.13.3 and PyYAML 6 through description.model.expand_xacro; failures are one line with the
 fix. The fixture package is tests/data/xacro_packages/lfd_xacro_fixture. No ROS master."""
 import math
 import os
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lfd_task_planner import xacro_compat
-from lfd_task_planner.robot_model import RobotModel, RobotModelError, expand_xacro
+from lfd_task_planner.description import xacro_compat
+from lfd_task_planner.description.model import RobotModel, RobotModelError, expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = REPO / "tests/data/xacro_packages"
@@ -115,10 +115,10 @@ def test_errors_are_one_line_with_the_fix(tmp_path, body, expected):
 
 
 def test_command_line(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "lfd_task_planner.xacro_compat", str(FIXTURE), "tool_length:=0.2"],
+    proc = subprocess.run([sys.executable, "-m", "lfd_task_planner.description.xacro_compat", str(FIXTURE), "tool_length:=0.2"],
                           capture_output=True, text=True, timeout=60, env=os.environ.copy())
     assert proc.returncode == 0, proc.stderr
     assert RobotModel.from_xml(proc.stdout).joints["joint_3-tool0"].origin[2, 3] == pytest.approx(0.55)
-    proc = subprocess.run([sys.executable, "-m", "lfd_task_planner.xacro_compat", str(tmp_path / "none.xacro")],
+    proc = subprocess.run([sys.executable, "-m", "lfd_task_planner.description.xacro_compat", str(tmp_path / "none.xacro")],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1 and "no such file" in proc.stderr

@@ -1,7 +1,7 @@
-"""The joint convention (lfd_task_planner.joint_convention, issue 20 item 1): controller axis
-values from URDF joint values and back, the vendors' J2/J3 linkage rules as their drivers
-state them, the YAML form of controller.yaml with errors naming the field, and a Hypothesis
-round trip over random conventions and configurations. The shipped cells state theirs."""
+"""The joint convention (lfd_task_planner.description.joint_convention, issue 20 item 1):
+controller axis values from URDF joint values and back, the vendors' J2/J3 linkage rules as
+their drivers state them, the YAML form of controller.yaml with errors naming the field, and a
+Hypothesis round trip over random conventions and configurations. The shipped cells state theirs."""
 import math
 from pathlib import Path
 
@@ -11,8 +11,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lfd_task_planner.joint_convention import (JointConvention, JointConventionError, from_controller_yaml,
-                                               j23_coupling, load)
+from lfd_task_planner.description.joint_convention import (JointConvention, JointConventionError, from_controller_yaml,
+                                                           j23_coupling, load)
 
 REPO = Path(__file__).resolve().parents[1]
 Q = np.array([0.3, -0.7, 0.45, 1.1, -0.2, 2.5])

@@ -10,7 +10,7 @@ import pytest
 from lfd_task_planner.kinematics import opw
 from lfd_task_planner.kinematics.kdl_ik import from_frame, to_jnt_array, to_kdl_chain
 from lfd_task_planner.kinematics import ArmKinematics, IkLinkError
-from lfd_task_planner.robot_model import RobotModel, RobotModelError
+from lfd_task_planner.description.model import RobotModel, RobotModelError
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
@@ -190,7 +190,7 @@ def test_bad_descriptions_are_named():
 def test_offset_wrist_uses_numeric_ik():
     """A 6-axis arm whose wrist axes do not meet (joint 6 moved 3 cm sideways) is not OPW:
     the derivation says so, and the numeric solver reaches its poses within limits."""
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
     xml = expand_xacro(CELLS["gp8"])
     start = xml.index('<joint name="joint_6_t"')
     end = xml.index("</joint>", start)

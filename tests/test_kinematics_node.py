@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from lfd_task_planner.robot_model import RobotModel, expand_xacro
+from lfd_task_planner.description.model import RobotModel, expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 CELLS = {"gp8": REPO / "robots/gp8/urdf/gp8_cell.xacro",

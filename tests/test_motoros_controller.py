@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from polling import wait_for
 
-from lfd_robot_control.motoros_controller import MotorosController
+from lfd_robot_control.simulated.motoros import MotorosController
 
 E = {"little": "<", "big": ">"}
 PING, STATUS, POINT, FEEDBACK, JOINT_TRAJ_PT = 1, 13, 14, 15, 11
@@ -880,7 +880,7 @@ def test_main_prints_the_ports_and_stops_on_sigterm():
     import signal
     import subprocess
     import sys
-    proc = subprocess.Popen([sys.executable, "-m", "lfd_robot_control.motoros_controller", "--motion-port", "0",
+    proc = subprocess.Popen([sys.executable, "-m", "lfd_robot_control.simulated.motoros", "--motion-port", "0",
                              "--state-port", "0", "--io-port", "0", "--groups", "2", "--joints", "7",
                              "--byte-order", "big", "--initial", "0.5,0,0,0,0,0,0", "--state-period", "0.01"],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)

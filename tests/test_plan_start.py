@@ -101,7 +101,7 @@ def blue_box_task():
 def cell(ros_master, rospy_client, tmp_path_factory):
     from lfd_demo import usecase
     from lfd_demo.processes import Node
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
     from polling import bound_port
     xacro, srdf, grasp = usecase.cell_paths("gp8")
     rospy_client.set_param(f"{NS}/robot_description", expand_xacro(xacro))
@@ -267,8 +267,8 @@ def test_demonstrate_plan_execute_twice_through_the_tcp_bridge(cell):
 
 
 def cell_home():
-    from lfd_task_planner import cell as cell_mod
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description import cell as cell_mod
+    from lfd_task_planner.description.model import expand_xacro
     from lfd_demo import usecase
     xacro, srdf, _ = usecase.cell_paths("gp8")
     return cell_mod.default_start(cell_mod.load_robot(expand_xacro(xacro), srdf.read_text()))

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from lfd_task_planner import srdf
 from lfd_task_planner.collision import CollisionChecker
-from lfd_task_planner.robot_model import RobotModel
+from lfd_task_planner.description import srdf
+from lfd_task_planner.description.model import RobotModel
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -13,10 +13,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from polling import wait_for
 
-from lfd_robot_control import motoman_message as mm
-from lfd_robot_control import simple_message as sm
-from lfd_robot_control.connection import Connection, ConnectionClosed, listen
-from lfd_robot_control.motoman_client import MotomanBackend
+from lfd_robot_control.motoros import message as mm
+from lfd_robot_control.motoros.client import MotomanBackend
+from lfd_robot_control.ros_industrial import message as sm
+from lfd_robot_control.ros_industrial.connection import Connection, ConnectionClosed, listen
 from lfd_robot_control.server import ControlServer
 
 REPO = Path(__file__).resolve().parents[1]

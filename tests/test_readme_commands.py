@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from lfd_task_planner.robot_model import RobotModel, expand_xacro
+from lfd_task_planner.description.model import RobotModel, expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = [REPO / "README.md", *sorted(REPO.glob("src/*/README.md")), REPO / "robots/README.md",

@@ -5,10 +5,7 @@ from pathlib import Path
 import pytest
 
 from lfd_bridge.release_check import PROBLEM, OK, UNCHECKED, ReachGauge, verdict
-try:
-    from lfd_task_planner.description.model import expand_xacro
-except ImportError:                     # before the description/ package
-    from lfd_task_planner.robot_model import expand_xacro
+from lfd_task_planner.description.model import expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 

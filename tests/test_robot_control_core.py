@@ -12,9 +12,9 @@ import yaml
 from lfd_robot_control.interpolation import Sampler
 from lfd_robot_control.joints import JointConfigError, JointSet
 from lfd_robot_control.server import ControlServer
-from lfd_robot_control.simulated import SimulatedBackend
+from lfd_robot_control.simulated_robot import SimulatedBackend
 from lfd_robot_control.trajectory_check import TrajectoryRejected, validate
-from lfd_task_planner.robot_model import RobotModel, expand_xacro
+from lfd_task_planner.description.model import RobotModel, expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -291,3 +291,21 @@ def test_the_module_names_of_before_are_the_new_modules():
     assert SimulatedBackend is moved_backend
     assert PROTOCOLS["abb_rapid"].simulated_controller().__name__ == "AbbController"
     assert PROTOCOLS["motoros"].simulated_controller().__module__ == "lfd_robot_control.simulated.motoros"
+    # the MotoROS I/O constants moved to simulated/motoros_io; the old module still offers them
+    from lfd_robot_control import motoros_controller
+    from lfd_robot_control.simulated import motoros_io
+    for name in ("READABLE_RANGES", "WRITABLE_RANGES", "REGISTER_MIN", "REGISTER_MAX_READ", "REGISTER_MAX_WRITE",
+                 "WRITE_VALUE_MAX"):
+        assert getattr(motoros_controller, name) is getattr(motoros_io, name), name
+
+
+@pytest.mark.parametrize("old, new", [("sm_controller", "ros_industrial"), ("abb_controller", "abb_rapid"),
+                                      ("motoros_controller", "motoros")])
+def test_the_module_names_of_before_still_run_as_commands(old, new):
+    """`python -m lfd_robot_control.<old name>` runs the moved simulated controller's command line."""
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, "-m", f"lfd_robot_control.{old}", "--help"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(f"usage: python -m lfd_robot_control.simulated.{new}"), proc.stdout

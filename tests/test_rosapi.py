@@ -25,7 +25,7 @@ roslibpy = pytest.importorskip("roslibpy")
 websockets_sync = pytest.importorskip("websockets.sync.client")
 
 from lfd_demo.processes import Node  # noqa: E402
-from lfd_task_planner.robot_model import expand_xacro  # noqa: E402
+from lfd_task_planner.description.model import expand_xacro  # noqa: E402
 from polling import bound_port, wait_until  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]

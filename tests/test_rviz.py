@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from lfd_demo import usecase
-from lfd_task_planner.robot_model import expand_xacro
+from lfd_task_planner.description.model import expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = REPO / "test-artifacts"

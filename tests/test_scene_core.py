@@ -13,7 +13,7 @@ from lfd_scene_sync.geometry import IDENTITY, Pose, SceneError, make_pose
 from lfd_scene_sync.scene import (ADD, APPEND, MOVE, REMOVE, AttachOp, ObjectOp, PlanningScene,
                                   RobotFrames, SceneDiff)
 from lfd_scene_sync.shapes import BOX, CYLINDER, SPHERE, Primitive, make_mesh, make_primitive
-from lfd_task_planner.robot_model import RobotModel, expand_xacro
+from lfd_task_planner.description.model import RobotModel, expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 CELLS = {"gp8": REPO / "robots/gp8/urdf/gp8_cell.xacro",

@@ -29,7 +29,7 @@ NS = "/sfollow"
 def cell(ros_master, rospy_client):
     from lfd_demo import usecase
     from lfd_demo.processes import Node
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
     xacro, srdf, grasp = usecase.cell_paths("gp8")
     rospy_client.set_param(f"{NS}/robot_description", expand_xacro(xacro))
     rospy_client.set_param(f"{NS}/robot_description_semantic", srdf.read_text())

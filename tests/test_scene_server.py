@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from lfd_demo.processes import Node
-from lfd_task_planner.robot_model import expand_xacro
+from lfd_task_planner.description.model import expand_xacro
 
 REPO = Path(__file__).resolve().parents[1]
 NS = "/gp8"

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from polling import wait_for
 
-from lfd_robot_control import simple_message as sm
-from lfd_robot_control.connection import listen
+from lfd_robot_control.ros_industrial import message as sm
+from lfd_robot_control.ros_industrial.connection import listen
+from lfd_robot_control.ros_industrial.streaming import ERROR_CONNECTION_LOST, ERROR_NOT_CONNECTED, SimpleMessageBackend
 from lfd_robot_control.server import ControlServer
-from lfd_robot_control.sm_client import ERROR_CONNECTION_LOST, ERROR_NOT_CONNECTED, SimpleMessageBackend
-from lfd_robot_control.sm_controller import SimController
+from lfd_robot_control.simulated.ros_industrial import SimController
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -261,7 +261,7 @@ def test_a_move_of_one_in_100_is_under_5_percent_of_the_upload():
 @pytest.fixture(scope="module")
 def scene_server(ros_master, rospy_client):
     from lfd_demo.processes import Node
-    from lfd_task_planner.robot_model import expand_xacro
+    from lfd_task_planner.description.model import expand_xacro
     ns = "/synccell"
     rospy_client.set_param(f"{ns}/robot_description", expand_xacro(REPO / "robots/gp8/urdf/gp8_cell.xacro"))
     node = Node(ros_master, "lfd_scene_sync", "scene_server_node", [f"__ns:={ns}"], name="sync_server").start()

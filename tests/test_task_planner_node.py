@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from lfd_demo import usecase
-from lfd_task_planner.robot_model import expand_xacro
+from lfd_task_planner.description.model import expand_xacro
 from polling import wait_for, wait_until
 import numpy as np
 
@@ -72,7 +72,7 @@ def test_use_case_through_the_service(cell_nodes, cell, descriptions):
     # no control server in the namespace: the plan starts at the SRDF's home, and says so
     assert (f"from the cell's default start (the SRDF's home): no /{cell}/joint_states received"
             in res.message), res.message
-    from lfd_task_planner import cell as cell_mod
+    from lfd_task_planner.description import cell as cell_mod
     urdf, srdf, _ = descriptions[cell]
     home = cell_mod.default_start(cell_mod.load_robot(urdf, srdf))
     assert all(abs(v - home[j]) < 1e-9 for j, v in zip(traj.joint_names, traj.points[0].positions))

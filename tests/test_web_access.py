@@ -18,7 +18,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from lfd_bridge.web_access import AccessPolicy, normalize_origin, parse_host
-from lfd_task_planner.robot_model import expand_xacro
+from lfd_task_planner.description.model import expand_xacro
 from polling import bound_port, wait_until
 
 websockets_sync = pytest.importorskip("websockets.sync.client")

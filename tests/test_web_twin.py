@@ -35,7 +35,7 @@ import pytest
 import yaml
 
 from lfd_demo.processes import Node
-from lfd_task_planner.robot_model import expand_xacro
+from lfd_task_planner.description.model import expand_xacro
 from polling import bound_port, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
@@ -811,7 +811,7 @@ def test_the_robot_is_drawn_with_its_vendors_meshes(twin, browser, tmp_path):
     stats = page.twin("robotMeshes()")
     assert stats["requested"] == 7 and stats["loaded"] == 7 and not stats["failed"], stats
     # joint_states move the drawn robot as they move the planner's model
-    from lfd_task_planner.robot_model import RobotModel
+    from lfd_task_planner.description.model import RobotModel
     from sensor_msgs.msg import JointState
     q = {"joint_1_s": 0.6, "joint_2_l": 0.3, "joint_3_u": -0.4, "joint_4_r": 0.5, "joint_5_b": -0.7, "joint_6_t": 1.1}
     pub = rospy.Publisher("/gp8_meshes/joint_states", JointState, queue_size=1, latch=True)

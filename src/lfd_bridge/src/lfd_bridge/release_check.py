@@ -53,10 +53,7 @@ class ReachGauge:
 
     @classmethod
     def from_description(cls, urdf_xml, srdf_xml="", group="manipulator"):
-        try:
-            from lfd_task_planner.description import cell
-        except ImportError:             # before the description/ package
-            from lfd_task_planner import cell
+        from lfd_task_planner.description import cell
         robot = cell.load_robot(urdf_xml, srdf_xml)
         if group not in robot.groups:
             raise ValueError(f"no planning group '{group}' in the robot description")

@@ -243,7 +243,7 @@ def choose_display(robot_description, find_package, visual_description=None, vis
                                 f"expand with use_meshes:=true; ~visual_xacro or ~visual_description name one)")
         what = f"{'~visual_xacro' if strict else 'the cell'} {path} with use_meshes:=true"
         if expand is None:
-            from lfd_task_planner.robot_model import expand_xacro as expand
+            from lfd_task_planner.description.model import expand_xacro as expand
         try:
             text = expand(path, use_meshes="true")
         except Exception as exc:   # noqa: BLE001 - RobotModelError: one line naming file and fix

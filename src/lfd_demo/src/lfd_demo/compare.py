@@ -13,7 +13,7 @@ import yaml
 
 def cell_files(ref):
     """The files of a cell (a folder such as robots/gp8 or what generate_cell wrote, a
-    package:// URI or an lfd_robots cell name): lfd_task_planner.cell.CellFiles."""
+    package:// URI or an lfd_robots cell name): lfd_task_planner.description.cell.CellFiles."""
     from lfd_task_planner.description import cell
     return cell.locate(ref)
 

@@ -78,7 +78,7 @@ class Cell:
 
     def start(self):
         import rospy
-        from lfd_task_planner.robot_model import expand_xacro, RobotModel
+        from lfd_task_planner.description.model import expand_xacro, RobotModel
         self.urdf = expand_xacro(self.xacro)
         self.model = RobotModel.from_xml(self.urdf)
         rospy.set_param(f"{self.ns}/robot_description", self.urdf)

@@ -30,10 +30,10 @@ def workcell(path=WORKCELL):
 
 def planner(cell, config=None):
     """A TaskPlanner for a cell of robots/ (core objects, no ROS)."""
-    from lfd_task_planner import srdf
+    from lfd_task_planner.description import srdf
     from lfd_task_planner.task.grasps import GraspData
     from lfd_task_planner.kinematics import ArmKinematics
-    from lfd_task_planner.robot_model import RobotModel
+    from lfd_task_planner.description.model import RobotModel
     from lfd_task_planner.task import TaskPlanner
 
     xacro, srdf_path, grasp = cell_paths(cell)

@@ -152,8 +152,8 @@ class PlanningScene:
 
     def __init__(self, robot, name="", acm=None, default_joints=None):
         """default_joints: joint -> value the robot starts at and a non-diff scene resets
-        unnamed joints to (the cell's default start, lfd_task_planner.cell.default_start);
-        joints not in it are 0."""
+        unnamed joints to (the cell's default start,
+        lfd_task_planner.description.cell.default_start); joints not in it are 0."""
         self.robot = robot
         self.name = name
         self.planning_frame = robot.root

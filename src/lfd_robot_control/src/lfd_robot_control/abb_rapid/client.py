@@ -2,7 +2,7 @@
 (ROS_motionServer on port 11000, ROS_stateServer on 11002).
 
 What abb_driver sends and the RAPID modules accept:
-- a trajectory is downloaded (sm_download): JOINT_TRAJ_PT TOPIC messages -1, 1..N-2, -3,
+- a trajectory is downloaded (ros_industrial.download): JOINT_TRAJ_PT TOPIC messages -1, 1..N-2, -3,
   no replies; the robot moves when the END arrives, each point one joint move whose time is
   the point's `duration`; the velocity field is ignored, so it is sent as 0;
 - the RAPID buffer holds MAX_TRAJ_LENGTH = 100 points and silently drops the rest. Longer
@@ -31,7 +31,7 @@ Wire units are ROS units (rad, m); RAPID converts to degrees and millimetres its
 """
 import math
 
-from lfd_task_planner.joint_convention import j23_coupling
+from lfd_task_planner.description.joint_convention import j23_coupling
 
 from .. import waypoints
 from ..backend import BackendError

@@ -417,7 +417,7 @@ def main(argv=None):
                             float_list(args.initial), args.max_points,
                             speed[0] if len(speed) == 1 else speed, args.state_period)
     except ValueError as exc:
-        print(f"abb_controller: {exc}", file=sys.stderr)
+        print(f"abb_rapid: {exc}", file=sys.stderr)
         return 2
     return ctl.serve_until_signalled()
 

@@ -146,8 +146,9 @@ from ..ros_industrial import message as sm
 from ..ros_industrial.connection import Connection, ConnectionClosed
 from .base import SimServer, float_list
 from .motoros_io import (BIT, GROUP, IO_OK, IO_READ_ADDRESS_INVALID, IO_WRITE_ADDRESS_INVALID,  # noqa: F401
-                         IO_WRITE_VALUE_INVALID, PAYLOAD_MOTION_REPLY, REGISTER, MotorosIo, _Out,
-                         io_address_valid)
+                         IO_WRITE_VALUE_INVALID, PAYLOAD_MOTION_REPLY, READABLE_RANGES, REGISTER,
+                         REGISTER_MAX_READ, REGISTER_MAX_WRITE, REGISTER_MIN, WRITABLE_RANGES,
+                         WRITE_VALUE_MAX, MotorosIo, _Out, io_address_valid)
 from .motoros_motion import INT_MIN, REJECT_SPEED_FACTOR, GroupMotion, time_ms  # noqa: F401
 
 log = logging.getLogger("lfd_robot_control.simulated.motoros")

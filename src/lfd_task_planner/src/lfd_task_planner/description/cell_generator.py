@@ -25,7 +25,7 @@ support package has, while `flange` is x out where it exists (and several arms h
 The gripper's approach axis is its z, so on tool0 it needs no rotation (`gripper_rpy`
 0 0 0); another `tip` must have z along the last joint's axis, or give `gripper_rpy`.
 
-Joint convention (controller.yaml `joint_convention`, lfd_task_planner.joint_convention):
+Joint convention (controller.yaml `joint_convention`, description/joint_convention.py):
 read from the support package's robot_interface_streaming_*.launch (J23_factor, Fanuc) or
 robot_interface_download_*.launch (J23_coupled, ABB) when the package has them, else from
 the per-vendor, per-model table below with its cited source; `joint_convention` gives it
@@ -587,7 +587,7 @@ def joint_convention_text(convention, origin):
     body = yaml.safe_dump({"joint_convention": convention.to_dict()}, sort_keys=False, default_flow_style=None,
                           width=10000)
     import textwrap
-    comment = (f"How the controller's axis values relate to the URDF's (lfd_task_planner.joint_convention; the "
+    comment = (f"How the controller's axis values relate to the URDF's (lfd_task_planner.description.joint_convention; the "
                f"exporters and the control back-ends apply it): {convention.describe()}. Found from "
                f"{' '.join(origin.split())}.")
     return "".join(f"# {line}\n" for line in textwrap.wrap(comment, 96, break_on_hyphens=False)) + body

@@ -10,7 +10,7 @@ is reduced to few joint moves that are checked again against the scene (waypoint
 program is written only when that check passes. Settings per cell:
 robots/<cell>/config/export.yaml (config.py). Joint values are written as the controller
 counts its axes: the cell's joint convention (controller.yaml `joint_convention`,
-lfd_task_planner.joint_convention) is applied to every joint target and named in the
+lfd_task_planner.description.joint_convention) is applied to every joint target and named in the
 program's header. docs/export.md describes the formats, the check and how to load each
 program.
 """
