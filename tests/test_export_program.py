@@ -22,6 +22,7 @@ import yaml
 
 import export_readers as readers
 from lfd_demo import report, usecase
+from lfd_task_planner.task import PlannerConfig
 from lfd_task_planner import mtdf
 from lfd_task_planner.export import ExportError, export_program, load_plan, reduce, write_program
 from lfd_task_planner.export.plan_input import cell_from_planner
@@ -350,6 +351,14 @@ def _detour_plan(exported):
 
 @pytest.mark.parametrize("exported", ["gp8"], indirect=True)
 def test_a_reduction_through_an_obstacle_is_refined(exported, tmp_path):
+    # the detour is built on a plan of whole straight lines (its transport starts and ends
+    # 1 and 5 cm clear of the table and the stack; a shortcut's ends lie 8 mm from them)
+    whole = usecase.planner("gp8", PlannerConfig(straight_keep=None))
+    objects, origin = usecase.workcell()
+    result = whole.plan(mtdf.parse(TASK_TEXT, scene_objects=set(objects)), objects, origin,
+                        {j: 0.0 for j in whole.model.joint_names}, budget=30.0)
+    assert result.code == 1, result.message
+    exported = dict(exported, planner=whole, result=result)
     planner = exported["planner"]
     detour, wall, seg, up, events = _detour_plan(exported)
     objects = dict(exported["objects"], obstacle=wall)
