@@ -61,8 +61,12 @@ class Row:
     trajectory: object = field(default=None, repr=False)
 
 
-def compare_cell(files, task_text, objects, origin, search=True, span=0.3, step=0.15, budget=5.0):
-    """The Row of one cell: placement search (or the given placement), then the figures."""
+def compare_cell(files, task_text, objects, origin, search=True, span=0.3, step=0.15, budget=5.0,
+                 search_budget=600.0):
+    """The Row of one cell: placement search (or the given placement), then the figures.
+    `budget`: planning seconds per placement; `search_budget`: seconds for the cell's whole
+    search, counted from here (no placement is started after it)."""
+    deadline = time.perf_counter() + search_budget
     from lfd_task_planner import error_codes as ec
     from lfd_task_planner import mtdf
     from lfd_task_planner.task import figures as fig
@@ -74,11 +78,14 @@ def compare_cell(files, task_text, objects, origin, search=True, span=0.3, step=
     row.reach = fig.arm_reach(planner.arm)
     t0 = time.perf_counter()
     if search:
-        report = wp.search(planner, task, objects, origin, start=start, span=span, step=step, budget=budget)
+        report = wp.search(planner, task, objects, origin, start=start, span=span, step=step, budget=budget,
+                           deadline=deadline)
         row.search_s, row.placements_tried = time.perf_counter() - t0, len(report.tried)
         if report.best is None:
             timed_out = any(c.result is not None and c.result.code == ec.TIMED_OUT for c in report.tried)
-            row.cause = report.message + (budget_hint(budget) if timed_out else "")
+            row.cause = (report.message + (budget_hint(budget) if timed_out else "")
+                         + (search_hint(search_budget) if report.stopped == "deadline" else "")
+                         + (" (give a larger --step or a smaller --span)" if report.stopped == "max_plans" else ""))
             return row
         best = report.best
         row.placement, result, row.planning_s = best.offset, best.result, best.seconds
@@ -107,6 +114,12 @@ def budget_hint(budget, search=True):
     """What to do when planning ran out of time: the budget it had, and the option."""
     had = f"{budget:g} s per placement" if search else f"{4 * budget:g} s (4 x --budget {budget:g}, no search)"
     return f" (planning budget {had}: give more with --budget, e.g. --budget {max(20.0, 4 * budget):g})"
+
+
+def search_hint(search_budget):
+    """What to do when the placement search stopped at its own time limit."""
+    return (f" (search budget {search_budget:g} s: give more with --search-budget, e.g. --search-budget "
+            f"{max(600.0, 4 * search_budget):g})")
 
 
 def table(rows):

@@ -32,6 +32,8 @@ class PlacementReport:
     best: Candidate = None
     tried: list = field(default_factory=list)
     message: str = ""
+    stopped: str = ""               # why placements were left untried: "", "deadline" or "max_plans"
+    untried: int = 0                # placements of the grid (and refinement) left untried
 
 
 def offset_transform(dx, dy, yaw_deg):
@@ -87,16 +89,24 @@ class _ReachFilter:
 def search(planner, task, objects, origin, start=None, span=0.3, step=0.15, yaws=(0.0,), refine=True,
            budget=5.0, key="cycle_time", max_plans=80, deadline=None):
     """PlacementReport over workcell offsets within +-span (m, grid step) and the given
-    yaws (deg); key 'cycle_time' (shortest) or 'reach_margin' (largest)."""
+    yaws (deg); key 'cycle_time' (shortest) or 'reach_margin' (largest). No placement is
+    started after `deadline` (time.perf_counter(); default 600 s from now) nor after
+    max_plans planned ones: the report says which stopped the search (`stopped`) and how
+    many placements it left untried."""
     start = start or {}
     reach = _ReachFilter(planner)
-    tried, seen = [], set()
+    tried, seen, untried = [], set(), {}
     deadline = deadline or (time.perf_counter() + 600.0)
 
     def attempt(dx, dy, yaw):
         k = (round(dx, 4), round(dy, 4), round(yaw, 2))
-        if k in seen or len([c for c in tried if c.result is not None]) >= max_plans \
-                or time.perf_counter() > deadline:
+        if k in seen:
+            return None
+        if len([c for c in tried if c.result is not None]) >= max_plans:
+            untried.setdefault(k, "max_plans")
+            return None
+        if time.perf_counter() > deadline:
+            untried.setdefault(k, "deadline")
             return None
         seen.add(k)
         t = offset_transform(dx, dy, yaw)
@@ -129,7 +139,8 @@ def search(planner, task, objects, origin, start=None, span=0.3, step=0.15, yaws
             for ddy in (-h, 0.0, h):
                 attempt(dx + ddx, dy + ddy, yaw)
         good = [c for c in tried if c.ok]
-    report = PlacementReport(tried=tried)
+    report = PlacementReport(tried=tried, untried=len(untried))
+    report.stopped = next(iter(untried.values()), "")
     planned = [c for c in tried if c.result is not None]
     if good:
         report.best = min(good, key=score)
@@ -145,10 +156,14 @@ def search(planner, task, objects, origin, start=None, span=0.3, step=0.15, yaws
         report.message = (f"no placement of the task within +-{span:.2f} m (step {step:.2f} m, yaws "
                           f"{', '.join(f'{y:.0f}' for y in yaws)} deg) plans: {len(tried)} tried, {skipped} "
                           f"out of the arm's reach ({reach.radius:.2f} m)" + (f"; {top}" if top else ""))
+    if report.stopped:
+        why = ("at its time limit" if report.stopped == "deadline" else f"at its limit of {max_plans} planned placements")
+        report.message += f"; the search stopped {why} with {report.untried} placements untried"
     return report
 
 
 def _cause(message):
-    """The cause part of a planner message (after the keyframe), shortened."""
+    """The cause part of a planner message (after the keyframe), whole: without the count of
+    grasp candidates and the regrasp's own reason that may follow it, never cut mid-word."""
     text = message.split("): ", 1)[-1] if "): " in message else message
-    return text.split(" (all ")[0][:120]
+    return text.split(" (all ")[0].split("; regrasp: ")[0].strip()
