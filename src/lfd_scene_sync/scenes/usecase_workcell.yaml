@@ -32,6 +32,10 @@
 # Initial poses: on the table, centres at half their height above the table top, apart
 # from each other and from the stack spot; green already lies on the face it is placed on
 # (own x up), so a top-down grasp at the pick is a top-down grasp at the place.
+#
+# Each object has a type (CollisionObject.type.key) and a colour name (drawn as
+# lfd_task_planner.task.rules.color_rgba gives it), so MTDF v2 rule descriptors can find the
+# boxes by what they are ({type: box, color: red}) wherever they stand.
 name: usecase_workcell
 description: Thesis use case - table and the red, green, blue and yellow boxes (appendix C).
 frame: base_link
@@ -40,31 +44,36 @@ task_origin:
   orientation: [0.0, 0.0, 0.0, 1.0]
 objects:
 - id: table
-  color: [0.6, 0.45, 0.3, 1.0]
+  type: table
+  color: brown
   pose:
     position: [0.2, 0.0, -0.376]      # top at -0.376 + 0.375 = -0.001
   shapes:
   - box: [1.2, 1.4, 0.75]
 - id: blue_box
-  color: [0.1, 0.3, 0.9, 1.0]
+  type: box
+  color: blue
   pose:
     position: [0.45, 0.30, 0.0227]    # -0.001 + 0.0474 / 2
   shapes:
   - box: [0.04, 0.05, 0.0474]
 - id: yellow_box
-  color: [0.95, 0.85, 0.1, 1.0]
+  type: box
+  color: yellow
   pose:
     position: [0.45, -0.30, 0.0206]      # -0.001 + 0.0432 / 2
   shapes:
   - box: [0.036, 0.06, 0.0432]
 - id: red_box
-  color: [0.85, 0.1, 0.1, 1.0]
+  type: box
+  color: red
   pose:
     position: [0.30, 0.47, 0.0072]   # -0.001 + 0.0164 / 2
   shapes:
   - box: [0.038, 0.07, 0.0164]
 - id: green_box
-  color: [0.1, 0.7, 0.2, 1.0]
+  type: box
+  color: green
   pose:
     position: [0.30, -0.47, 0.0249]     # -0.001 + 0.0518 / 2
     orientation: [0.0, -0.7071067811865476, 0.0, 0.7071067811865476]   # own x up

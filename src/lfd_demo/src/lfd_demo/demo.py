@@ -51,7 +51,7 @@ def workcell_sources(path=WORKCELL):
     loaded = scene_file.load(str(path))
     colors = {oid: rgba for oid, rgba, _ in loaded.diff.colors}
     from lfd_scene_sync.scene import SceneObject
-    return [_SceneSource(SceneObject(op.id, op.pose, op.shapes), colors.get(op.id))
+    return [_SceneSource(SceneObject(op.id, op.pose, op.shapes, type=op.type), colors.get(op.id))
             for op in loaded.diff.objects]
 
 
@@ -577,8 +577,8 @@ def _objects():
 
 
 def _with_pose(obj, pose):
-    from lfd_task_planner.task import WorldObject
-    return WorldObject(obj.id, pose, obj.shapes)
+    import dataclasses
+    return dataclasses.replace(obj, pose=pose)        # keeps type and colour
 
 
 def main(argv=None):

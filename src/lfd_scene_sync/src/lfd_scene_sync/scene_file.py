@@ -167,16 +167,41 @@ class _Reader:
             if not isinstance(subframes, dict):
                 raise SceneError("subframes must be a mapping name -> pose")
             op.subframes = tuple((str(n), self.pose(p, f"subframes.{n}")) for n, p in subframes.items())
-            t = node.get("type") or {}
-            if not isinstance(t, dict) or set(t) - {"key", "db"}:
-                raise SceneError("type must be a mapping with key and db")
-            op.type = (str(t.get("key", "")), str(t.get("db", "")))
+            op.type = _object_type(node.get("type"))
             color = None
             if "color" in node:
-                color = tuple(self.numbers(node["color"], "color", 4))
+                color = _color(self, node["color"], "color")
             return op, color
         except SceneError as exc:
             raise exc.prefixed(label) from None
+
+
+def _object_type(value):
+    """(key, db) of an object's `type:`: a text (the key: box, table ...) or {key, db}."""
+    if value is None or value == "":
+        return ("", "")
+    if isinstance(value, str):
+        return (value, "")
+    if not isinstance(value, dict) or set(map(str, value)) - {"key", "db"}:
+        raise SceneError(f"type must be a text (e.g. box) or a mapping with key and db, got {value!r}")
+    return (str(value.get("key", "") or ""), str(value.get("db", "") or ""))
+
+
+def _color(reader, value, what):
+    """(r, g, b, a) of a `color:`: a colour name (lfd_task_planner.task.rules.COLOR_NAMES)
+    or [r, g, b] / [r, g, b, a] in 0..1 (alpha 1 when not given)."""
+    if isinstance(value, str):
+        from lfd_task_planner.task.rules import COLOR_NAMES, color_rgba
+        if value not in COLOR_NAMES:
+            raise SceneError(f"{what} '{value}' is not a colour name (known: {', '.join(COLOR_NAMES)}; "
+                             f"or give [r, g, b, a] in 0..1)")
+        return color_rgba(value)
+    if not isinstance(value, list):
+        raise SceneError(f"{what} must be a colour name or a list of numbers, got {value!r}")
+    if len(value) not in (3, 4):
+        raise SceneError(f"{what} needs 3 or 4 values (r, g, b and optionally a), got {len(value)}")
+    rgba = tuple(reader.numbers(value, what))
+    return rgba + (1.0,) if len(rgba) == 3 else rgba
 
 
 def loads(text, source="<scene>"):
@@ -230,7 +255,7 @@ def loads(text, source="<scene>"):
         r.fail(colors, "colors must be a mapping id -> [r, g, b, a]", data)
     for oid, c in colors.items():
         try:
-            diff.colors.append((str(oid), tuple(r.numbers(c, f"colors.{oid}", 4)), r.where(colors, data)))
+            diff.colors.append((str(oid), _color(r, c, f"colors.{oid}"), r.where(colors, data)))
         except SceneError as exc:
             raise exc.prefixed(r.where(colors, data)) from None
     joints = data.get("joint_state") or {}
@@ -291,14 +316,26 @@ def _object(obj, colors):
     out = {"id": obj.id}
     if obj.pose != IDENTITY:
         out["pose"] = _pose(obj.pose)
-    if obj.id in colors:
-        out["color"] = list(colors[obj.id])
-    if any(obj.type):
+    if obj.type[1]:
         out["type"] = {"key": obj.type[0], "db": obj.type[1]}
+    elif obj.type[0]:
+        out["type"] = obj.type[0]
+    if obj.id in colors:
+        out["color"] = _color_out(colors[obj.id])
     out["shapes"] = [_shape(s, p) for s, p in obj.shapes]
     if obj.subframes:
         out["subframes"] = {n: _pose(p) for n, p in obj.subframes}
     return out
+
+
+def _color_out(rgba):
+    """A colour as written: its name when it is exactly a name's colour, else [r, g, b, a]."""
+    try:
+        from lfd_task_planner.task.rules import color_name, color_rgba
+    except ImportError:             # the scene core without the planner: numbers only
+        return list(rgba)
+    name = color_name(*rgba[:3])
+    return name if tuple(color_rgba(name)) == tuple(rgba) else list(rgba)
 
 
 def dumps(scene, metadata=None, header=""):
@@ -324,7 +361,7 @@ def dumps(scene, metadata=None, header=""):
             item.update({k: v for k, v in _object(a.object, scene.colors).items() if k != "id"})
             data["attached"].append(item)
     known = set(scene.world) | set(scene.attached)
-    extra = {i: list(c) for i, c in scene.colors.items() if i not in known}
+    extra = {i: _color_out(c) for i, c in scene.colors.items() if i not in known}
     if extra:
         data["colors"] = extra
     data["joint_state"] = dict(scene.joints)

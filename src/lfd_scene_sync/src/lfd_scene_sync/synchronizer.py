@@ -1,7 +1,9 @@
 """Recorder-side scene synchronizer (the thesis's MoveItSceneSynchronizer): mirrors only
 the registered objects into a planning scene server, and after the first upload sends
-only what changed (MOVE for a new pose, ADD for new geometry, REMOVE for an object no
-longer registered, colours that changed); when nothing changed it sends nothing.
+only what changed (MOVE for a new pose, ADD for new geometry or a new type, REMOVE for an
+object no longer registered, colours that changed); when nothing changed it sends nothing.
+An object's type travels as CollisionObject.type.key, its colour as an ObjectColor: MoveIt's
+own fields, so a server or client that knows neither still works.
 
 The transport is any callable `send(ApplyPlanningSceneRequest) -> bool`;
 `service_transport()` wraps a rospy ServiceProxy. A request that fails leaves the
@@ -33,13 +35,17 @@ def request_size(request):
 
 
 def _current(source):
-    """(SceneObject, colour or None) of a registered source now."""
+    """(SceneObject, colour or None) of a registered source now; a colour is (r, g, b, a) or
+    a colour name (lfd_task_planner.task.rules.COLOR_NAMES)."""
     obj = source() if callable(source) and not hasattr(source, "scene_object") else source
     color = getattr(obj, "color", None)
     if hasattr(obj, "scene_object"):
         obj = obj.scene_object()
     if not isinstance(obj, SceneObject):
         raise TypeError(f"a synchronized source must give a SceneObject, got {type(obj).__name__}")
+    if isinstance(color, str):
+        from lfd_task_planner.task.rules import color_rgba
+        color = color_rgba(color)
     return obj, (tuple(float(c) for c in color) if color is not None else None)
 
 

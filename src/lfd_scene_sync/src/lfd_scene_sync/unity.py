@@ -144,12 +144,15 @@ def capsule_mesh(radius, height, direction=1, scale=(1.0, 1.0, 1.0), field="caps
 class UnityObject:
     """A Unity GameObject marked for synchronization (the thesis's
     MoveItCollisionObjectAlias): its pose relative to the robot base in Unity's frame and
-    the colliders of it and its children. The recorder updates position and rotation."""
+    the colliders of it and its children. The recorder updates position and rotation.
+    `color` (r, g, b, a) or a colour name and `type` (e.g. "box") reach the planning scene
+    (ObjectColor, CollisionObject.type.key) for MTDF rule descriptors."""
     id: str
     position: tuple = (0.0, 0.0, 0.0)
     rotation: tuple = (0.0, 0.0, 0.0, 1.0)
     colliders: list = field(default_factory=list)
     color: tuple = None
+    type: str = ""
     _cache: tuple = field(default=None, repr=False, compare=False)
 
     def shapes(self):
@@ -165,7 +168,7 @@ class UnityObject:
     def scene_object(self):
         pose = pose_to_ros(self.position, self.rotation) if (
             self.position != (0.0, 0.0, 0.0) or self.rotation != (0.0, 0.0, 0.0, 1.0)) else IDENTITY
-        return SceneObject(self.id, pose, self.shapes())
+        return SceneObject(self.id, pose, self.shapes(), type=(self.type or "", ""))
 
 
 def unity_pose(pose):
