@@ -527,3 +527,13 @@ def test_module_is_ros_free():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     assert rules.__doc__ and "CIE76" in rules.__doc__
+
+
+def test_a_moved_workcell_keeps_type_and_colour(workcell):
+    """The workcell placement search moves the objects: rules still find them."""
+    from lfd_task_planner.task.workcell_placement import moved, offset_transform
+    objects, origin = workcell
+    shifted, new_origin = moved(objects, origin, offset_transform(0.1, -0.05, 30.0))
+    assert {k: (o.type, o.color) for k, o in shifted.items()} == {k: (o.type, o.color) for k, o in objects.items()}
+    t = task(rule("r", type="box", color="red"), rule("n", type="box", nearest_to=[0.141, -0.234, 0.0]))
+    assert resolve(t, shifted, new_origin) == resolve(t, objects, origin) == {"r": "red_box", "n": "blue_box"}

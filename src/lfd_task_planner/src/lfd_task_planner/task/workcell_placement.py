@@ -5,13 +5,12 @@ plain statement that none plans and why."""
 import math
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .. import error_codes as ec
 from .figures import _arm_points, arm_reach, reach_margin
-from .planner import WorldObject
 
 
 @dataclass
@@ -45,8 +44,9 @@ def offset_transform(dx, dy, yaw_deg):
 
 
 def moved(objects, origin, t):
-    """The workcell moved by t (planning frame): every object and the task origin."""
-    return {k: WorldObject(o.id, t @ o.pose, o.shapes) for k, o in objects.items()}, t @ origin
+    """The workcell moved by t (planning frame): every object (with its type and colour) and
+    the task origin."""
+    return {k: replace(o, pose=t @ o.pose) for k, o in objects.items()}, t @ origin
 
 
 def _targets(task, objects, origin):
