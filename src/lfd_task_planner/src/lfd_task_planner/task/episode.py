@@ -65,7 +65,7 @@ def _try(p, cand, keyframes, obj, t_obj, origin, q_cur, fingers_cur, lift, deadl
                 timed = held_motion.time_path(qpath, idx, path, x, p.vmax_arm, p.amax_arm, p.cfg.sample_dt,
                                               p.arm_joints)
             except held_motion.PathFailure as f:
-                c = _CandidateFailed(kf.index, kf.type, f"pose {f.pose} of the path: {f}")
+                c = _CandidateFailed(kf.index, kf.type, f"{path.name(f.pose)} of the path: {f}")
                 c.pose = f.pose
                 raise c from None
             pieces.extend(_connect(p, q, qpath[0], closed_f, "transport", kf, deadline, cancelled))

@@ -97,7 +97,7 @@ def time_path(q, idx, path, x, vmax, amax, dt, joint_names):
             n, j = np.unravel_index(np.argmax(over), over.shape)
             pose = _pose_at(np.interp(ts[n], t_pts, idx))
             raise PathFailure(pose, f"the path's times ask joint '{joint_names[j]}' for {abs(qd[n, j]):.2f} rad/s "
-                                    f"near pose {pose} (limit {vmax[j]:.2f}); give it {over.max():.2f} x the time")
+                                    f"(limit {vmax[j]:.2f}); give it {over.max():.2f} x the time")
     else:
         rate = np.abs(np.diff(q, axis=0)) / np.maximum(np.diff(along), 1e-12)[:, None]
         need = rate.max(axis=0) * path.speed
@@ -107,7 +107,7 @@ def time_path(q, idx, path, x, vmax, amax, dt, joint_names):
             n = int(np.argmax(rate[:, j]))
             pose = _pose_at(idx[n])
             raise PathFailure(pose, f"speed {path.speed:g} {path.unit}/s is not reachable: joint '{joint_names[j]}' "
-                                    f"would need {need[j]:.2f} rad/s near pose {pose} (limit {vmax[j]:.2f}); the "
+                                    f"would need {need[j]:.2f} rad/s (limit {vmax[j]:.2f}); the "
                                     f"fastest this arm follows the path is {fastest:.4f} {path.unit}/s")
         cuts = [0] + _corners(x, along) + [len(q) - 1]
         t_all, q_all = [np.zeros(1)], [q[:1]]

@@ -28,6 +28,10 @@ class HeldPath:
     tolerance: np.ndarray = field(default_factory=lambda: np.full(3, 0.001))
     lift_first: bool = True           # the pick lifts the object before (false: it is fixed, e.g. a handle)
     touch: tuple = (0, -1)            # poses where the object may touch what it rests on (its supports there)
+    label: object = None              # pose index -> how a message names it (default "pose i")
+
+    def name(self, i):
+        return self.label(i) if self.label else f"pose {i}"
 
 
 @dataclass

@@ -23,7 +23,7 @@ def object_path(keyframe, origin, t_now):
         r[:3, 3] = point - r[:3, :3] @ point
         poses.append(r @ t_now)
     return HeldPath(np.array(poses), np.abs(turns), speed=float(keyframe.speed or 0.5), unit="rad",
-                    lift_first=False)
+                    lift_first=False, label=lambda i: f"{np.degrees(turns[min(i, n - 1)]):.0f} deg into the turn")
 
 
 register(Kind("articulate", "held", object_path))

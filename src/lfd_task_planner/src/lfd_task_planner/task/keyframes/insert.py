@@ -15,7 +15,8 @@ def object_path(keyframe, origin, t_now):
     along = np.linspace(0.0, depth, n)
     poses = np.repeat(t_now[None], n, axis=0).copy()
     poses[:, :3, 3] = t_now[:3, 3] + along[:, None] * direction
-    return HeldPath(poses, along, speed=float(keyframe.speed or 0.01), unit="m")
+    return HeldPath(poses, along, speed=float(keyframe.speed or 0.01), unit="m",
+                    label=lambda i: f"{1000 * along[min(i, n - 1)]:.0f} mm into the insertion")
 
 
 register(Kind("insert", "held", object_path))

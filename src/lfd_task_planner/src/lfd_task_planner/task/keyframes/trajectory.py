@@ -28,7 +28,9 @@ def object_path(keyframe, origin, t_now):
     rot = np.asarray(keyframe.tolerance_rotation if keyframe.tolerance_rotation is not None else np.full(3, 0.01))
     pos = np.asarray(keyframe.tolerance_position if keyframe.tolerance_position is not None else np.full(3, 0.001))
     return HeldPath(poses, along, speed=keyframe.speed, times=times, unit="m",
-                    free_rotation=~np.isfinite(rot), tolerance=pos, touch=tuple(range(1, len(poses) - 1)))
+                    free_rotation=~np.isfinite(rot), tolerance=pos, touch=tuple(range(1, len(poses) - 1)),
+                    label=lambda i, n=len(given): ("the approach to pose 0" if i <= 0 else
+                                                  f"the lift-off after pose {n - 1}" if i > n else f"pose {i - 1}"))
 
 
 register(Kind("trajectory", "held", object_path))
