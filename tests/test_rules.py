@@ -278,6 +278,9 @@ def test_ids_must_exist_and_be_unclaimed(workcell):
 def test_colour_names_from_rgba():
     assert COLOR_NAMES == ("red", "green", "blue", "yellow", "orange", "purple", "cyan", "magenta",
                            "white", "black", "gray", "brown")
+    from lfd_task_planner import mtdf
+    if hasattr(mtdf, "COLOR_NAMES"):        # the reader's names are these (one vocabulary)
+        assert tuple(mtdf.COLOR_NAMES) == COLOR_NAMES
     for n in COLOR_NAMES:
         rgba = color_rgba(n)
         assert len(rgba) == 4 and rgba[3] == 1.0 and all(0.0 <= v <= 1.0 for v in rgba)
