@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import error_codes as ec
-from . import blending, episode, free_motion, joint_limits, timing
+from . import blending, episode, free_motion, joint_limits, rules, timing
 from .cartesian import straight_line
 from .grasps import score, shape_grasps
 from ..collision.placement import check_place
@@ -51,6 +51,13 @@ class PlannerConfig:
 
 
 KEEP_MARGIN = 0.002       # m beyond grasp_max_depth: the fingertips are clear of the object
+
+
+def _renamed(keyframe, obj):
+    import copy
+    k = copy.copy(keyframe)
+    k.object = obj
+    return k
 
 
 def episodes(keyframes):
@@ -100,6 +107,7 @@ class PlanResult:
     failed_keyframe: int = -1
     seconds: float = 0.0
     events: list = field(default_factory=list)   # (point index, "attach"/"detach", object, link)
+    matches: str = ""                            # which object each rule descriptor matched
 
 
 def _translate(t, dxyz, world=True):
@@ -215,6 +223,13 @@ class TaskPlanner:
         `origin` is the task origin (4x4), `start` maps joint name -> position."""
         t0 = time.perf_counter()
         deadline = t0 + budget
+        matched = ""
+        if getattr(task, "rules", None):
+            try:
+                task, matched = self._resolve_rules(task, objects, origin)
+            except rules.RuleError as exc:
+                return PlanResult(exc.code, str(exc), failed_keyframe=exc.keyframe,
+                                  seconds=time.perf_counter() - t0)
         for attempt in range(1 + self.cfg.verification_retries):
             try:
                 result = self._plan(task, objects, origin, start, deadline, feedback, cancelled)
@@ -225,7 +240,29 @@ class TaskPlanner:
             if result.code != ec.INVALID_MOTION_PLAN or time.perf_counter() > deadline:
                 break
         result.seconds = time.perf_counter() - t0
+        if matched:
+            result.message = f"{result.message}; {matched}"
+            result.matches = matched
         return result
+
+    @staticmethod
+    def _resolve_rules(task, objects, origin):
+        """(the task with every keyframe naming the object its descriptor matched, the text of
+        the matches); rules.RuleError names the descriptor and the first keyframe using it."""
+        try:
+            matches = rules.resolve(task, objects, origin)
+        except rules.RuleError as exc:
+            kf = next((k.index for k in task.keyframes if k.object == exc.descriptor), -1)
+            where = f"keyframe {kf}: " if kf >= 0 else ""
+            err = rules.RuleError(f"{where}{exc}", kf, exc.descriptor)
+            raise err from None
+        keyframes = [dataclasses.replace(k, object=matches.get(k.object, k.object)) if dataclasses.is_dataclass(k)
+                     else _renamed(k, matches.get(k.object, k.object)) for k in task.keyframes]
+        renamed = dataclasses.replace(task, keyframes=keyframes,
+                                      object_descriptors=[matches.get(d, d) for d in task.object_descriptors],
+                                      places={matches.get(o, o): i for o, i in getattr(task, "places", {}).items()},
+                                      rules={}) if dataclasses.is_dataclass(task) else task
+        return renamed, rules.matched_text(task, matches)
 
     def _plan(self, task, objects, origin, start, deadline, feedback, cancelled):
         for d in task.object_descriptors:
