@@ -272,6 +272,79 @@ def first_plans(cells, runs):
             sys.stdout.flush()
 
 
+PATH_EXAMPLES = [   # (label, MTDF v2 example, scene, held object, its tip below its origin (m), held stage)
+    ("marker: 10 cm square, 50 mm/s", "draw_square_v2.mtdf.yaml", "drawing_scene.yaml", "marker", 0.06, "trajectory"),
+    ("glue: top box edges, 20 mm/s", "glue_edges_v2.mtdf.yaml", "glue_scene.yaml", "glue_nozzle", 0.04, "trajectory"),
+    ("valve: lever 90 deg, 0.5 rad/s", "turn_valve_v2.mtdf.yaml", "valve_scene.yaml", "valve_lever", 0.0, "articulate"),
+    ("peg: 4 cm insert, 10 mm/s", "insert_peg_v2.mtdf.yaml", "peg_scene.yaml", "peg", 0.0, "insert"),
+]
+
+
+def path_table(cells, runs=5):
+    """The MTDF v2 examples (tests/data): planning time, the held stage's time, and how far the
+    held object's tip strays from the path asked (the straight lines between the MTDF's
+    poses; for the valve the circle about its axis), from the plan's own FK."""
+    from lfd_demo import usecase
+    from lfd_task_planner import mtdf
+    from lfd_task_planner.transforms import invert
+    data = REPO / "tests/data"
+    print("\n## Path keyframes (MTDF v2 examples): planning, path time and deviation\n")
+    print("| robot | example | keyframes | median planning s | held stage s | max deviation mm | speed on straight parts |")
+    print("|---|---|---:|---:|---:|---:|---|")
+    for cell in cells:
+        planner = usecase.planner(cell)
+        for label, example, scene, obj, tip, stage in PATH_EXAMPLES:
+            objects, origin = usecase.workcell(data / scene)
+            task = mtdf.parse((data / example).read_text(), set(objects))
+            times, r = [], None
+            for _ in range(runs):
+                t0 = time.perf_counter()
+                r = planner.plan(task, objects, origin, {}, budget=60.0)
+                times.append(time.perf_counter() - t0)
+            if r.code != 1:
+                print(f"| {cell} | {label} | {len(task.keyframes)} | failed: {r.message[:80]} |")
+                continue
+            tr = r.trajectory
+            seg = next(s_ for s_ in tr.segments if s_.stage == stage)
+            k0, kind, _, link = next(e for e in r.events if e[2] == obj and e[1] == "attach")
+            tf = planner.model.link_transforms_batch(tr.joint_names, tr.positions)[link]
+            to_obj = invert(tf[k0]) @ objects[obj].pose
+            ks = np.arange(seg.first_point - 1, seg.last_point + 1)
+            pts = np.array([(tf[k] @ to_obj @ np.array([0.0, 0.0, -tip, 1.0]))[:3] for k in ks])
+            kf = next(k for k in task.keyframes if k.type == stage)
+            speed = "-"
+            if stage == "trajectory":
+                corners = np.array([origin[:3, :3] @ p[:3] + origin[:3, 3] for p in np.asarray(kf.poses)])
+                corners[:, 2] -= tip
+                on = pts[:, 2] < corners[0, 2] + 1e-3
+                dev = _polyline_distance(pts[on], corners).max()
+                v = np.linalg.norm(np.diff(pts, axis=0), axis=1) / np.diff(tr.times[ks])
+                mid = (pts[1:] + pts[:-1]) / 2
+                far = on[1:] & on[:-1] & (np.min(np.linalg.norm(mid[:, None] - corners[None], axis=2), axis=1) > 0.01)
+                if far.any():
+                    speed = f"{1000 * v[far].min():.1f} - {1000 * v[far].max():.1f} mm/s (asked {1000 * kf.speed:.0f})"
+            elif stage == "articulate":
+                centre = origin[:3, :3] @ kf.axis_point + origin[:3, 3]
+                r0 = np.linalg.norm((pts[0] - centre)[:2])
+                dev = np.abs(np.linalg.norm((pts - centre)[:, :2], axis=1) - r0).max()
+            else:
+                d = origin[:3, :3] @ kf.direction
+                rel = pts - pts[0]
+                dev = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1).max()
+            print(f"| {cell} | {label} | {len(task.keyframes)} | {statistics.median(times):.3f} | "
+                  f"{tr.times[seg.last_point] - tr.times[seg.first_point - 1]:.2f} | {1000 * dev:.3f} | {speed} |")
+        sys.stdout.flush()
+
+
+def _polyline_distance(points, corners):
+    best = np.full(len(points), np.inf)
+    for a, b in zip(corners[:-1], corners[1:]):
+        u = b - a
+        t = np.clip((points - a) @ u / (u @ u), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * u), axis=1))
+    return best
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=20)
@@ -282,6 +355,8 @@ def main():
     parser.add_argument("--yaws", type=int, default=4)
     parser.add_argument("--skip-scaling", action="store_true")
     parser.add_argument("--skip-workspace", action="store_true")
+    parser.add_argument("--path-runs", type=int, default=5, help="plans per MTDF v2 path example (0: skip)")
+    parser.add_argument("--only-paths", action="store_true", help="only the path keyframe table")
     parser.add_argument("--first-plan-runs", type=int, default=3, help="fresh processes per cell (0: skip)")
     parser.add_argument("--check-meshes", default=None, metavar="DIR",
                         help="re-plan each workspace failure with the support packages' meshes found in DIR "
@@ -291,6 +366,9 @@ def main():
     from lfd_task_planner import mtdf
 
     cells = args.cells.split(",")
+    if args.only_paths:
+        path_table(cells, max(1, args.path_runs))
+        return
     print("# Task planning benchmark (bench/plan_bench.py)\n")
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "?")
     print(f"- machine: {os.cpu_count()} cores, {cpu}; Python {platform.python_version()}")
@@ -330,6 +408,8 @@ def main():
         if fig:
             print(f"| {cell} | {fig[0]:.2f} | {fig[1]:.2f} | {fig[2]:.2f} | {fig[3]:.2f} |")
     cycle_table(cells)
+    if args.path_runs:
+        path_table(cells, args.path_runs)
     if not args.skip_workspace:
         workspace(planners, cells, args.grid, args.yaws, support_dir=args.check_meshes)
     if args.skip_scaling:
