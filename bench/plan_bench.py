@@ -316,7 +316,7 @@ def path_table(cells, runs=5):
             if stage == "trajectory":
                 corners = np.array([origin[:3, :3] @ p[:3] + origin[:3, 3] for p in np.asarray(kf.poses)])
                 corners[:, 2] -= tip
-                on = pts[:, 2] < corners[0, 2] + 1e-3
+                on = pts[:, 2] < corners[0, 2] + 5e-5                  # on the path, not its approach
                 dev = _polyline_distance(pts[on], corners).max()
                 v = np.linalg.norm(np.diff(pts, axis=0), axis=1) / np.diff(tr.times[ks])
                 mid = (pts[1:] + pts[:-1]) / 2

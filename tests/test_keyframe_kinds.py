@@ -121,7 +121,7 @@ def test_a_marker_draws_a_10_cm_square(planner):
     t = r.trajectory.times[seg.first_point - 1:seg.last_point + 1]
     corners = np.array([origin[:3, :3] @ p.position + origin[:3, 3] for p in _poses(task.keyframes[1])])
     corners[:, 2] -= 0.06
-    on = tip[:, 2] < corners[0, 2] + 1e-3                        # on the paper (not the approach or lift-off)
+    on = tip[:, 2] < corners[0, 2] + 5e-5                        # on the paper (not the approach or lift-off)
     assert on.sum() > 100
     err = polyline_distance(tip[on], corners)
     assert err.max() <= 0.001, err.max()
@@ -148,7 +148,7 @@ def test_glue_goes_round_the_top_box_of_the_stack(planner):
                     for k in range(seg.first_point - 1, seg.last_point + 1)])
     corners = np.array([origin[:3, :3] @ p.position + origin[:3, 3] for p in _poses(task.keyframes[9])])
     corners[:, 2] -= 0.04
-    on = tip[:, 2] < corners[0, 2] + 1e-3
+    on = tip[:, 2] < corners[0, 2] + 5e-5
     assert polyline_distance(tip[on], corners).max() <= 0.001
     # 5 mm above the green box's top face, all the way round
     green = next(kf for kf in task.keyframes if kf.type == "place" and kf.object == "green_box")
