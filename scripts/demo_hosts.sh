@@ -16,8 +16,9 @@
 # --hostnames: nodes announce themselves by name (ROS_HOSTNAME=lfd-host-a ...), resolved
 # through a hosts file per namespace (/etc/netns/<ns>/hosts, which `ip netns exec` mounts
 # over /etc/hosts); default: by address (ROS_IP). Demo options: --robots, --report,
-# --controller, --keep, --token (see python -m lfd_demo.multihost --help).
-# Needs root (network namespaces) and iproute2.
+# --controller, --keep, --token (see python -m lfd_demo.multihost --help); --robots takes
+# what the local demo takes (names, also of cells on the caller's ROS_PACKAGE_PATH, which is
+# kept; folders; package:// URIs). Needs root (network namespaces) and iproute2.
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 PREFIX=lfd-demo          # namespaces: lfd-demo-<pid>-<random>-{sw,a,b,c}
@@ -35,7 +36,7 @@ while [ $# -gt 0 ]; do
     --subnet=*) subnet="${1#--subnet=}" ;;
     --check) mode=check ;;
     --clean) mode=clean ;;
-    -h|--help) sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) demo_args+=("$1") ;;
   esac
   shift
@@ -85,8 +86,13 @@ if [ -n "$reason" ]; then echo "demo_hosts: cannot run here: $reason" >&2; exit 
 if [ "$mode" = clean ]; then clean_stale; exit 0; fi
 
 "$REPO/scripts/setup.sh"
+_caller_package_path="${ROS_PACKAGE_PATH:-}"
 # shellcheck disable=SC1091
 source "$REPO/scripts/env.sh"
+# catkin's setup.bash resets ROS_PACKAGE_PATH: keep the caller's folders too (support packages,
+# generated cells for --robots), each once, as demo.sh does
+ROS_PACKAGE_PATH="$(printf '%s' "$ROS_PACKAGE_PATH:$_caller_package_path" | tr ':' '\n' | awk 'NF && !seen[$0]++' | paste -sd:)"
+export ROS_PACKAGE_PATH
 clean_stale
 
 run_id="$PREFIX-$$-$(od -An -N3 -tx1 /dev/urandom | tr -d ' \n')"

@@ -139,6 +139,6 @@ def test_failure_tears_down(netns_possible):
     out = subprocess.run(["bash", str(SCRIPT), "--robots", "nosuch"], capture_output=True, text=True,
                          timeout=120, env=os.environ)
     text = out.stdout + out.stderr
-    assert out.returncode == 2 and "unknown robot" in text, text
+    assert out.returncode == 2 and "--robots: cell 'nosuch' is neither" in text, text
     assert "removed namespaces" in text
     assert_gone(run_id(text), None)

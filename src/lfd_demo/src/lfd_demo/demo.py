@@ -525,6 +525,29 @@ NATIVE_SUFFIX = {"rapid": ".mod", "inform": ".JBI", "krl": ".src", "tp": ".ls"}
 _CELL_REFS = {}                 # cell name -> how --robots named it (a folder, package:// or a name)
 
 
+#: --robots' help, the local demo's and the multi-host demo's (lfd_demo.multihost)
+ROBOTS_HELP = ("comma-separated cells (default: both): names (robots/NAME, or a package NAME_cell on "
+               "ROS_PACKAGE_PATH, as generate_cell makes), folders or package:// URIs")
+
+
+def cells_from(robots):
+    """The cell names of a --robots value (comma-separated folders, package:// URIs or names),
+    each found with lfd_task_planner.description.cell.locate and remembered for run() (its
+    files, and its planner from the SRDF's chain for a cell not of lfd_robots). CellError
+    when one is not found or a cell is named twice."""
+    from lfd_task_planner.description.cell import CellError, locate
+    cells = []
+    for ref in (c.strip() for c in robots.split(",") if c.strip()):
+        files = locate(ref)
+        if files.name in cells:
+            raise CellError(f"cell '{files.name}' given twice")
+        _CELL_REFS[files.name] = ref
+        cells.append(files.name)
+    if not cells:
+        raise CellError("no cell given: name one or more, e.g. --robots " + ",".join(CELLS))
+    return cells
+
+
 def _cell_files(name):
     from lfd_task_planner.description.cell import locate
     return locate(_CELL_REFS.get(name, name))
@@ -583,9 +606,7 @@ def _with_pose(obj, pose):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--robots", default=",".join(CELLS),
-                        help="comma-separated cells (default: both): names (robots/NAME, or a package NAME_cell on "
-                             "ROS_PACKAGE_PATH, as generate_cell makes), folders or package:// URIs")
+    parser.add_argument("--robots", default=",".join(CELLS), help=ROBOTS_HELP)
     parser.add_argument("--keep", action="store_true", help="keep everything running for inspection")
     parser.add_argument("--report", default=None, help="report folder (default reports/demo)")
     parser.add_argument("--web", action="store_true",
@@ -595,17 +616,11 @@ def main(argv=None):
                         help="simulated: in-process robots; simple_message: each cell's vendor protocol "
                              "(robots/*/config/controller.yaml) to a simulated controller of that protocol")
     args = parser.parse_args(argv)
-    from lfd_task_planner.description.cell import CellError, locate
-    cells = []
-    for ref in (c for c in args.robots.split(",") if c):
-        try:
-            files = locate(ref)
-        except CellError as exc:
-            parser.error(f"--robots: {exc}")
-        if files.name in cells:
-            parser.error(f"--robots: cell '{files.name}' given twice")
-        _CELL_REFS[files.name] = ref
-        cells.append(files.name)
+    from lfd_task_planner.description.cell import CellError
+    try:
+        cells = cells_from(args.robots)
+    except CellError as exc:
+        parser.error(f"--robots: {exc}")
     return run(cells, args.keep, args.report, args.controller, web=args.web)
 
 

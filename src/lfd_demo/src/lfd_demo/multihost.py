@@ -8,6 +8,10 @@ demo's node on A executes on C and checks where the boxes ended.
 scripts/demo_hosts.sh makes the hosts (Linux network namespaces) and calls this:
   python -m lfd_demo.multihost --host A:NETNS:10.213.0.1 --host B:NETNS:10.213.0.2 \\
       --host C:NETNS:10.213.0.3 [--robots gp8] [--report DIR] [--controller simple_message]
+
+--robots takes what the local demo takes (lfd_demo.demo.cells_from): a cell of lfd_robots, a
+generated cell by name on ROS_PACKAGE_PATH (the package NAME_cell), a folder or a package://
+URI; each is planned from its SRDF's chain as in the local demo.
 """
 import argparse
 import sys
@@ -23,7 +27,7 @@ def main(argv=None):
                         help="host A, B or C: its network namespace (empty: this one), address and, "
                              "to announce nodes by name (ROS_HOSTNAME), its host name")
     parser.add_argument("--token", default=None, help="the bridge's ~token (default: a random one)")
-    parser.add_argument("--robots", default=",".join(CELLS), help="comma-separated cells (default: both)")
+    parser.add_argument("--robots", default=",".join(CELLS), help=demo.ROBOTS_HELP)
     parser.add_argument("--keep", action="store_true", help="keep everything running for inspection")
     parser.add_argument("--report", default=str(REPO / "reports/demo_hosts"),
                         help="report folder (default reports/demo_hosts)")
@@ -33,10 +37,11 @@ def main(argv=None):
         hosts = Hosts([Host.parse(h) for h in args.host], token=args.token)
     except ValueError as exc:
         parser.error(str(exc))
-    cells = [c for c in args.robots.split(",") if c]
-    unknown = [c for c in cells if c not in CELLS]
-    if unknown:
-        parser.error(f"unknown robot(s) {unknown}; known: {list(CELLS)}")
+    from lfd_task_planner.description.cell import CellError
+    try:
+        cells = demo.cells_from(args.robots)
+    except CellError as exc:
+        parser.error(f"--robots: {exc}")
     reason = hosts.check_here()
     if reason:
         demo.progress(f"FAILED: {reason}")
