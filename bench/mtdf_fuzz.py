@@ -5,14 +5,16 @@ that YAML reads differently).
   python bench/mtdf_fuzz.py --n 10000 --seed 1
 
 The generators are shared with tests/test_mtdf_fuzz.py (which drives them from Hypothesis).
-Inputs come from valid MTDF documents mutated with their structure in mind (types swapped,
-keys duplicated, deep nesting, anchors and alias bombs, huge numbers, odd strings, tags,
-truncation, random character edits) and from raw text and bytes.
+Inputs come from valid MTDF documents, version 1 and version 2 (rule descriptors and every
+keyframe kind), mutated with their structure in mind (types swapped, keys duplicated, deep
+nesting, anchors and alias bombs, huge numbers, odd strings, tags, truncation, random character
+edits, and version 2's own: kinds swapped, fields dropped or out of range, holding broken,
+rules contradictory, trajectories at the pose limit) and from raw text and bytes.
 
 An input counts as *silently changed* when the reader accepts it and the task differs from
 an independent reading of the same text by `yaml.safe_load` (PyYAML's own parser): the
-keyframes, types, objects, numbers (Unity frame converted, quaternion normalised, as in
-docs/mtdf.md), frame, version and name.
+keyframes, types, objects, numbers (Unity frame converted, quaternions and directions
+normalised, defaults filled in, as in docs/mtdf.md), rules, frame, version and name.
 """
 import argparse
 import datetime
@@ -28,6 +30,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 USECASE = REPO / "tests/data/usecase_task.mtdf.yaml"
+FORMAT_V2 = REPO / "tests/data/format_v2.mtdf.yaml"
 SLOW_S = 1.0
 
 from lfd_task_planner import mtdf  # noqa: E402
@@ -56,13 +59,43 @@ def _bases():
                 "keyframes:\n- {type: pick, object_descriptor: box}\n"
                 "- {type: place, object_descriptor: box, place_pose: {position: [0.5, 0.0, 0.02], "
                 "orientation: [0.0, 0.0, 0.7071068, 0.7071068]}}\n")
-    return [usecase, dumped, block, small, aliased, recorded]
+    v2 = FORMAT_V2.read_text()
+    v2_dumped = mtdf.dump(mtdf.parse(v2))
+    v2_block = yaml.safe_dump(yaml.safe_load(v2), sort_keys=False, default_flow_style=False)
+    v2_small = ("version: 2\nobject_descriptors:\n- a\n- name: r\n  rule: {color: red, nearest_to: [0, 0, 0], "
+                "rank: 1}\nkeyframes:\n- {type: pick, object_descriptor: r}\n"
+                "- {type: trajectory, object_descriptor: r, poses: [{position: [0.1, 0, 0.2], orientation: "
+                "[0, 0, 0, 1]}, {position: [0.2, 0, 0.2], orientation: [0, 0, 0, 1]}], speed: 0.05}\n"
+                "- {type: release, object_descriptor: r}\n- {type: pick, object_descriptor: a}\n"
+                "- {type: insert, object_descriptor: a, direction: [0, 0, -2], depth: 0.02}\n"
+                "- {type: release, object_descriptor: a}\n")
+    v2_unity = ("version: 2\nframe: unity\nname: valve and glue (Unity)\nobject_descriptors:\n"
+                "- name: valve\n  rule: {type: valve_handle, region: {box: {center: [0.1, 0.2, 0.3], "
+                "size: [0.2, 0.4, 0.6]}}}\n"
+                "- name: gun\n  rule: {type: glue_gun, size: {min: [0.02, 0.1, 0.02]}, region: {cylinder: "
+                "{center: [0, 0.1, 0.5], radius: 0.3, height: 0.2}}, farthest_from: [1, 2, 3]}\n"
+                "keyframes:\n- {type: pick, object_descriptor: valve}\n"
+                "- {type: articulate, object_descriptor: valve, axis: {point: [0.1, 0.2, 0.3], "
+                "direction: [0, 1, 0]}, angle: -1.5707963267948966}\n"
+                "- {type: release, object_descriptor: valve}\n- {type: pick, object_descriptor: gun}\n"
+                "- type: trajectory\n  object_descriptor: gun\n  poses:\n"
+                "  - {position: [0.1, 0.2, 0.3], orientation: [0, 0.7071068, 0, 0.7071068]}\n"
+                "  - {position: [0.2, 0.2, 0.3], orientation: [0, 0.7071068, 0, 0.7071068]}\n"
+                "  - {position: [0.2, 0.2, 0.4], orientation: [0, 0.7071068, 0, 0.7071068]}\n"
+                "  times: [0, 2, 4.5]\n  tolerance: {position: [0.002, 0.001, 0.003], rotation: [free, 0.02, 0.1]}\n"
+                "- {type: place, object_descriptor: gun, place_pose: {position: [0, 0, 0.5], "
+                "orientation: [0, 0, 0, 1]}}\n")
+    return [usecase, dumped, block, small, aliased, recorded, v2, v2_dumped, v2_block, v2_small, v2_unity]
 
 
 BASES = _bases()
 
 KEYS = ["version", "frame", "name", "description", "object_descriptors", "keyframes", "type",
-        "object_descriptor", "place_pose", "position", "orientation"]
+        "object_descriptor", "place_pose", "position", "orientation",
+        # version 2
+        "poses", "speed", "times", "tolerance", "rotation", "axis", "point", "direction", "angle", "depth",
+        "rule", "color", "size", "min", "max", "region", "box", "cylinder", "center", "radius", "height",
+        "nearest_to", "farthest_from", "rank"]
 _KEY_RE = re.compile(r"\b(" + "|".join(KEYS) + r"): ")
 _VALUE_RE = re.compile(r"(?<=: )[^,\]\}\n\[\{]+|(?<=\[)[^,\]\n\[]+|(?<=, )[^,\]\}\n\[\{:]+")
 
@@ -129,9 +162,13 @@ def m_value(rng, text):
 
 def m_type_swap(rng, text):
     field = rng.choice(["type", "object_descriptor", "frame", "version", "name", "position", "orientation",
-                        "place_pose", "keyframes", "object_descriptors"])
+                        "place_pose", "keyframes", "object_descriptors", "poses", "speed", "times", "tolerance",
+                        "rotation", "axis", "point", "direction", "angle", "depth", "rule", "color", "size",
+                        "region", "box", "cylinder", "center", "radius", "nearest_to", "rank"])
     new = rng.choice(["[pick]", "{type: pick}", "[place]", "1", "true", "null", "[[1]]", "{a: [1, 2]}",
-                      "[0.1, 0.2, 0.3]", "[0, 0, 0, 1]", "pick", "place", "unity", "ros", "1", "[a, b]"])
+                      "[0.1, 0.2, 0.3]", "[0, 0, 0, 1]", "pick", "place", "unity", "ros", "1", "[a, b]",
+                      "trajectory", "articulate", "insert", "release", "2", "0", "-1", "free", "[free, 1, 2]",
+                      "{min: [1, 1, 1]}", "red", "{box: {center: [0, 0, 0], size: [1, 1, 1]}}", "{color: red}"])
     hits = [m.end() for m in re.finditer(r"\b" + field + r": ", text)]
     if not hits:
         return text
@@ -205,7 +242,7 @@ def m_alias_bomb(rng, text):
     for i in range(1, levels):
         lines.append(f"bomb{i}: &b{i} [" + ", ".join([f"*b{i - 1}"] * width) + "]")
     target = rng.choice(["version", "frame", "name", "position", "orientation", "type", "object_descriptor",
-                         "keyframes", "object_descriptors", "place_pose"])
+                         "keyframes", "object_descriptors", "place_pose", "poses", "times", "rule", "axis"])
     bomb = f"*b{levels - 1}"
     body = re.sub(r"\b" + target + r": (\[[^\]]*\]|[^,}\n]+)", lambda m: f"{target}: {bomb}", text, count=1)
     where = rng.choice(["top", "description"])
@@ -354,7 +391,8 @@ def m_rewrite(rng, text):
             text = text[:m.start()] + _equivalent_number(rng, m.group()) + text[m.end():]
         return text
     if r < 0.6:
-        words = [m for m in re.finditer(r"(?<=: )(pick|place|ros|unity|[a-z]+_box|[ab])\b", text)]
+        words = [m for m in re.finditer(r"(?<=: )(pick|place|trajectory|articulate|insert|release|free|red|"
+                                        r"ros|unity|[a-z]+_box|[ab])\b", text)]
         if not words:
             return text
         m = rng.choice(words)
@@ -440,9 +478,162 @@ def m_data(rng, text):
         return text
 
 
+# -- version 2 -----------------------------------------------------------------------------
+_POSE = {"position": [0.3, 0.0, 0.1], "orientation": [0.0, 0.0, 0.0, 1.0]}
+_BAD_NUMBERS = [0, -0.0, -1, 1e-320, 3, 7, 1e300, 10 ** 400, float("nan"), float("inf"), True, "1", None, [1]]
+
+
+def _v2_edit(rng, data):
+    """One change to a version 2 document's data, aimed at what version 2 adds: its values
+    near and beyond their limits, fields dropped or doubled, kinds swapped, holding broken,
+    rules contradictory. Some changes keep the document valid."""
+    kfs = data.get("keyframes") if isinstance(data.get("keyframes"), list) else []
+    kfs = [k for k in kfs if isinstance(k, dict)]
+    rules = [d["rule"] for d in data.get("object_descriptors") or [] if isinstance(d, dict)
+             and isinstance(d.get("rule"), dict)] if isinstance(data.get("object_descriptors"), list) else []
+    of = {kind: [k for k in kfs if k.get("type") == kind] for kind in mtdf.KINDS}
+    r = rng.random()
+    if r < 0.06:
+        data["version"] = rng.choice([1, 1, 3, "2", 2.0, True])
+    elif r < 0.1:
+        data["frame"] = rng.choice(["unity", "ros"])
+    elif r < 0.2 and kfs:                                   # kinds swapped, fields dropped or added
+        k = rng.choice(kfs)
+        choice = rng.random()
+        if choice < 0.4:
+            k["type"] = rng.choice(mtdf.KINDS + ("Trajectory", "path", "turn"))
+        elif choice < 0.7 and len(k) > 2:
+            del k[rng.choice([key for key in k if key != "type"] or ["type"])]
+        else:
+            key = rng.choice(["poses", "speed", "times", "tolerance", "axis", "angle", "direction", "depth",
+                              "place_pose"])
+            k[key] = rng.choice([[_POSE, _POSE], 0.05, [0, 1], {"position": [0, 0, 0]}, 1.0, [0, 0, 1],
+                                 {"point": [0, 0, 0], "direction": [1, 0, 0]}, _POSE])
+    elif r < 0.3 and kfs:                                   # holding broken, or moved around
+        i = rng.randrange(len(data["keyframes"]))
+        choice = rng.random()
+        if choice < 0.5:
+            del data["keyframes"][i]
+        elif choice < 0.8:
+            j = rng.randrange(len(data["keyframes"]))
+            data["keyframes"][i], data["keyframes"][j] = data["keyframes"][j], data["keyframes"][i]
+        else:
+            data["keyframes"].insert(i, dict(rng.choice(kfs)))
+    elif r < 0.5 and of["trajectory"]:
+        k = rng.choice(of["trajectory"])
+        poses = k.get("poses") if isinstance(k.get("poses"), list) else [_POSE, _POSE]
+        choice = rng.random()
+        if choice < 0.15:                                   # at and over the pose limit (rarely: slow to dump)
+            n = rng.choice([1, 2, mtdf.MAX_TRAJECTORY_POSES, mtdf.MAX_TRAJECTORY_POSES + 1])
+            k["poses"] = [{"position": [0.3 + 1e-4 * j, 0.0, 0.1], "orientation": [0.0, 0.0, 0.0, 1.0]}
+                          for j in range(n)] if n <= 2 or rng.random() < 0.2 else poses[:1]
+            k.pop("times", None)
+            k["speed"] = 0.05
+        elif choice < 0.3 and poses:
+            pose = dict(rng.choice(poses)) if isinstance(poses[0], dict) else {}
+            pose["orientation"] = rng.choice([[0, 0, 0, 1.0009], [0, 0, 0, 1.002], [0, 0, 0, 0], [0.5] * 4,
+                                              [0, 0, 1], [1, 1, 1, 1], [0.0, 0.0, 0.7071068, 0.7071068]])
+            poses[rng.randrange(len(poses))] = pose
+            k["poses"] = poses
+        elif choice < 0.5:
+            k.pop("times", None)
+            k["speed"] = rng.choice([0.05, 2.0, 2.0000001, 1e-9] + _BAD_NUMBERS)
+        elif choice < 0.7:
+            n = len(poses)
+            k.pop("speed", None) if rng.random() < 0.8 else None
+            k["times"] = rng.choice([[float(j) for j in range(n)], [0.5 * j * j for j in range(n)],
+                                     [1.0 + j for j in range(n)], [0.0] * n, list(range(n))[::-1],
+                                     list(range(n + 1)), [0, 1e-300] + list(range(2, n)),
+                                     [0, float("nan")] + list(range(2, n))])
+        else:
+            k["tolerance"] = rng.choice([
+                {"position": [0.001, 0.001, 0.001], "rotation": [0.01, 0.01, "free"]},
+                {"rotation": ["free", "free", "free"]}, {"position": [0, 0, 0]}, {"position": [-1, 0, 0]},
+                {"rotation": ["FREE", 0, 0]}, {"rotation": ["free", 0, -0.1]}, {"extra": 1}, [0.001] * 3,
+                {"position": [0.001, 0.002, 0.003], "rotation": [0.1, 0.2, 0.3]}])
+    elif r < 0.6 and of["articulate"]:
+        k = rng.choice(of["articulate"])
+        choice = rng.random()
+        if choice < 0.4:
+            k["angle"] = rng.choice([math.pi / 2, -math.pi, 2 * math.pi, -2 * math.pi, 2 * math.pi + 1e-9, 1e-300]
+                                    + _BAD_NUMBERS)
+        elif choice < 0.7:
+            k["axis"] = {"point": rng.choice([[0, 0, 0], [0.1, 0.2], [1e300, 0, 0]]),
+                         "direction": rng.choice([[0, 0, 1], [0, 0, 2], [0, 0, 0], [0, 0, 1e-7], [0, 0, 1e-5],
+                                                  [1e200, 1e200, 1e200], [5e-324, 0, 0], [1, 1]])}
+        else:
+            k["speed"] = rng.choice([0.5, 2 * math.pi, 7.0] + _BAD_NUMBERS)
+    elif r < 0.7 and of["insert"]:
+        k = rng.choice(of["insert"])
+        key, values = rng.choice([("direction", [[0, 0, -1], [0, 0, 0], [1e-7, 0, 0], [3, 4, 0], [0, 0]]),
+                                  ("depth", [0.03, 0.5, 0.5000001] + _BAD_NUMBERS),
+                                  ("speed", [0.01, 0.1, 0.11] + _BAD_NUMBERS)])
+        k[key] = rng.choice(values)
+    elif rules:                                             # rules contradictory, or still fine
+        rule = rng.choice(rules)
+        key, values = rng.choice([
+            ("type", ["box", "", 1, None, "x" * 300]),
+            ("color", list(mtdf.COLOR_NAMES[:3]) + ["pink", "Red", "", 1, [1, 0, 0]]),
+            ("size", [{"min": [0.01, 0.02, 0.03]}, {"max": [1, 1, 1]}, {"min": [1, 1, 1], "max": [0.1, 0.1, 0.1]},
+                      {"min": [-1, 0, 0]}, {}, {"mid": [1, 1, 1]}, [0.1, 0.1, 0.1]]),
+            ("region", [{"box": {"center": [0, 0, 0], "size": [1, 1, 1]}},
+                        {"cylinder": {"center": [0, 0, 0], "radius": 0.5, "height": 1}},
+                        {"box": {"center": [0, 0, 0], "size": [1, 1, 1]},
+                         "cylinder": {"center": [0, 0, 0], "radius": 0.5, "height": 1}},
+                        {"box": {"center": [0, 0, 0], "size": [0, 1, 1]}}, {"box": {"center": [0, 0]}},
+                        {"cylinder": {"center": [0, 0, 0], "radius": -1, "height": 1}}, {"sphere": {}}, {}]),
+            ("nearest_to", [[0, 0, 0], [1, 2, 3], [0, 0], None]),
+            ("farthest_from", [[0, 0, 0], [0.5, -0.5, 0.1], "origin"]),
+            ("rank", [0, 1, 2, -1, True, 1.5, mtdf.MAX_RULE_RANK, mtdf.MAX_RULE_RANK + 1, 10 ** 400]),
+            ("extra", [1])])
+        if rng.random() < 0.2:
+            rule.clear()
+        elif rng.random() < 0.15 and key in rule:
+            del rule[key]
+        else:
+            rule[key] = rng.choice(values)
+    else:
+        descriptors = data.get("object_descriptors")
+        if isinstance(descriptors, list) and descriptors:
+            j = rng.randrange(len(descriptors))
+            d = descriptors[j]
+            as_other = d.get("name", "x") if isinstance(d, dict) else {"name": d, "rule": {"type": "box"}}
+            descriptors[j] = rng.choice([as_other, {"name": "x"}, {"rule": {"type": "box"}},
+                                         {"name": 1, "rule": {"type": "a"}},
+                                         {"name": "x", "rule": {"type": "a"}, "extra": 1}, descriptors[0]])
+
+
+def m_v2(rng, text):
+    """Version 2's values and rules through the data (bench/mtdf_fuzz.py _v2_edit), written
+    again in some style; a version 1 document first becomes version 2 with a trajectory."""
+    try:
+        data = yaml.safe_load(text)
+    except Exception:                        # noqa: BLE001 - an earlier mutation broke it: keep the text
+        return text
+    if not isinstance(data, dict):
+        return text
+    if data.get("version", 1) == 1 and isinstance(data.get("keyframes"), list) and data["keyframes"] \
+            and isinstance(data["keyframes"][0], dict) and rng.random() < 0.7:
+        data["version"] = 2
+        obj = data["keyframes"][0].get("object_descriptor")
+        data["keyframes"][1:1] = [{"type": "trajectory", "object_descriptor": obj, "poses": [_POSE, _POSE],
+                                   "speed": 0.1}]
+    for _ in range(rng.choice([1, 1, 2, 3])):
+        try:
+            _v2_edit(rng, data)
+        except (KeyError, IndexError, TypeError, AttributeError, ValueError):
+            pass
+    try:
+        return yaml.safe_dump(data, sort_keys=rng.random() < 0.3, allow_unicode=rng.random() < 0.5,
+                              default_flow_style=rng.choice([None, True, False]),
+                              width=rng.choice([80, 10 ** 6]))
+    except Exception:                        # noqa: BLE001 - e.g. a structure the emitter refuses
+        return text
+
+
 MUTATIONS = [(m_value, 3), (m_type_swap, 3), (m_duplicate_key, 3), (m_duplicate_block, 1), (m_deep, 1),
              (m_alias_bomb, 1), (m_anchor, 2), (m_number, 2), (m_string, 2), (m_tag, 2), (m_merge, 1),
-             (m_edit, 3), (m_truncate, 1), (m_lines, 2), (m_data, 4), (m_rewrite, 6)]
+             (m_edit, 3), (m_truncate, 1), (m_lines, 2), (m_data, 4), (m_rewrite, 6), (m_v2, 6)]
 _NAMES = [m.__name__ for m, _ in MUTATIONS]
 _WEIGHTS = [w for _, w in MUTATIONS]
 
@@ -467,6 +658,61 @@ def generate(rng):
 
 
 # -- the checks ----------------------------------------------------------------------------
+def _unity_position(p):                      # docs/mtdf.md: (x, y, z) -> (z, -x, y)
+    return [p[2], -p[0], p[1]]
+
+
+def _unity_quaternion(q):                    # (x, y, z, w) -> (-z, x, -y, w)
+    return [-q[2], q[0], -q[1], q[3]]
+
+
+def _unity_axis(d):                          # an articulate axis: as a quaternion's axis
+    return [-d[2], d[0], -d[1]]
+
+
+def _unity_extent(s):                        # extents and per-axis tolerances: (|z|, |x|, |y|)
+    return [abs(s[2]), abs(s[0]), abs(s[1])]
+
+
+def _unit(v):
+    norm = math.hypot(*v)                    # without overflow: [1e200, 1e200, 1e200] has a direction
+    return [x / norm for x in v]
+
+
+def _yaml_pose(pose, unity):
+    if set(pose) != {"position", "orientation"}:
+        raise ValueError(f"pose keys {list(pose)}")
+    p = [float(v) for v in pose["position"]]
+    q = _unit([float(v) for v in pose["orientation"]])
+    return (_unity_position(p), _unity_quaternion(q)) if unity else (p, q)
+
+
+def _yaml_rule(name, rule, unity, line):
+    """The Rule docs/mtdf.md says a rule mapping reads as."""
+    conv = _unity_position if unity else list
+    want = {"name": name, "type": rule.get("type"), "color": rule.get("color"), "size_min": None,
+            "size_max": None, "region": None, "nearest_to": None, "farthest_from": None,
+            "rank": rule.get("rank", 0)}
+    size = rule.get("size") or {}
+    for key in ("min", "max"):
+        if key in size:
+            want[f"size_{key}"] = sorted((float(v) for v in size[key]), reverse=True)
+    region = rule.get("region")
+    if region is not None:
+        if "box" in region:
+            box = region["box"]
+            c, e = [float(v) for v in box["center"]], [float(v) for v in box["size"]]
+            want["region"] = ("box", conv(c), _unity_extent(e) if unity else e)
+        else:
+            cyl = region["cylinder"]
+            want["region"] = ("cylinder", conv([float(v) for v in cyl["center"]]), float(cyl["radius"]),
+                              float(cyl["height"]))
+    for key in ("nearest_to", "farthest_from"):
+        if key in rule:
+            want[key] = conv([float(v) for v in rule[key]])
+    return want
+
+
 def yaml_task(text):
     """What `yaml.safe_load` reads from an accepted document, in Task terms (docs/mtdf.md)."""
     if isinstance(text, bytes):
@@ -475,27 +721,94 @@ def yaml_task(text):
     if not isinstance(data, dict) or not set(data) <= mtdf.TOP_LEVEL_KEYS:
         raise ValueError(f"top level read as {type(data).__name__} with keys {list(data)[:10]}")
     frame = data.get("frame", "ros")
+    unity = frame == "unity"
+    version = data.get("version", 1)
+    names, rules = [], {}
+    for d in data["object_descriptors"]:
+        if isinstance(d, dict):
+            if version != 2 or set(d) != {"name", "rule"}:
+                raise ValueError(f"a rule descriptor {list(d)} in version {version}")
+            names.append(d["name"])
+            rules[d["name"]] = _yaml_rule(d["name"], d["rule"], unity, 0)
+        else:
+            names.append(d)
     keyframes, places = [], {}
     for i, kf in enumerate(data["keyframes"]):
-        if not set(kf) <= mtdf.KEYFRAME_KEYS[kf["type"]]:
-            raise ValueError(f"keyframe {i} read with keys {list(kf)}")
-        entry = [kf["type"], kf["object_descriptor"], None, None]
-        if kf["type"] == "place":
-            pose = kf["place_pose"]
-            if set(pose) != {"position", "orientation"}:
-                raise ValueError(f"keyframe {i} place_pose keys {list(pose)}")
-            p = [float(v) for v in pose["position"]]
-            q = [float(v) for v in pose["orientation"]]
-            norm = math.sqrt(sum(v * v for v in q))
-            q = [v / norm for v in q]
-            if frame == "unity":            # docs/mtdf.md: (x, y, z) -> (z, -x, y); (x, y, z, w) -> (-z, x, -y, w)
-                p = [p[2], -p[0], p[1]]
-                q = [-q[2], q[0], -q[1], q[3]]
-            entry[2:] = p, q
+        kind = kf["type"]
+        if not set(kf) <= mtdf.KEYFRAME_KEYS[kind] or (version == 1 and kind not in ("pick", "place")):
+            raise ValueError(f"keyframe {i} read with keys {list(kf)} in version {version}")
+        fields = {}
+        if kind == "place":
+            fields["position"], fields["orientation"] = _yaml_pose(kf["place_pose"], unity)
             places[kf["object_descriptor"]] = i
-        keyframes.append(entry)
-    return {"version": data.get("version", 1), "frame": frame, "name": data.get("name", ""),
-            "object_descriptors": data["object_descriptors"], "keyframes": keyframes, "places": places}
+        elif kind == "trajectory":
+            fields["poses"] = [sum(_yaml_pose(p, unity), []) for p in kf["poses"]]
+            fields["times"] = [float(t) for t in kf["times"]] if "times" in kf else None
+            fields["speed"] = float(kf["speed"]) if "speed" in kf else None
+            tol = kf.get("tolerance", {})
+            tp = [float(v) for v in tol.get("position", [0.001] * 3)]
+            tr = [math.inf if v == "free" else float(v) for v in tol.get("rotation", [0.01] * 3)]
+            fields["tolerance_position"] = _unity_extent(tp) if unity else tp
+            fields["tolerance_rotation"] = _unity_extent(tr) if unity else tr
+        elif kind == "articulate":
+            point = [float(v) for v in kf["axis"]["point"]]
+            direction = _unit([float(v) for v in kf["axis"]["direction"]])
+            fields["axis_point"] = _unity_position(point) if unity else point
+            fields["axis_direction"] = _unity_axis(direction) if unity else direction
+            fields["angle"] = float(kf["angle"])
+            fields["speed"] = float(kf.get("speed", 0.5))
+        elif kind == "insert":
+            direction = _unit([float(v) for v in kf["direction"]])
+            fields["direction"] = _unity_position(direction) if unity else direction
+            fields["depth"] = float(kf["depth"])
+            fields["speed"] = float(kf.get("speed", 0.01))
+        keyframes.append((kind, kf["object_descriptor"], fields))
+    return {"version": version, "frame": frame, "name": data.get("name", ""),
+            "object_descriptors": names, "keyframes": keyframes, "places": places, "rules": rules}
+
+
+_V2_FIELDS = ("position", "orientation", "poses", "times", "speed", "tolerance_position", "tolerance_rotation",
+              "axis_point", "axis_direction", "angle", "direction", "depth")
+_NORMALISED = {"orientation", "poses", "axis_direction", "direction"}   # compared to 1e-12
+
+
+def _same(got, want, close):
+    if want is None or got is None:
+        return got is None and want is None
+    if isinstance(want, (int, float)):
+        return isinstance(got, (int, float)) and (math.isclose(got, want, rel_tol=1e-12, abs_tol=1e-15)
+                                                  if close else float(got) == want)
+    if isinstance(want, str):
+        return got == want
+    try:
+        got = [float(v) for v in (got.ravel() if hasattr(got, "ravel") else got)]
+    except (TypeError, ValueError):
+        return False
+    flat = []
+    for v in want:
+        flat += v if isinstance(v, list) else [v]
+    return len(got) == len(flat) and all(
+        (math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-15) if close else a == b) for a, b in zip(got, flat))
+
+
+def _rule_difference(rule, want):
+    if type(rule).__name__ != "Rule":
+        return f"{type(rule).__name__} where yaml has a rule"
+    for key in ("name", "type", "color", "rank"):
+        if getattr(rule, key) != want[key] or type(getattr(rule, key)) is not type(want[key]):
+            return f"{key} {getattr(rule, key)!r:.40} vs yaml {want[key]!r:.40}"
+    for key in ("size_min", "size_max", "nearest_to", "farthest_from"):
+        if not _same(getattr(rule, key), want[key], False):
+            return f"{key} {getattr(rule, key)!r:.60} vs yaml {want[key]!r:.60}"
+    region, w = rule.region, want["region"]
+    if (region is None) != (w is None):
+        return f"region {region!r:.60} vs yaml {w!r:.60}"
+    if w is not None:
+        kind = w[0]
+        if list(region) != [kind] or len(region[kind]) != len(w) - 1 or \
+                not all(_same(a, b, False) for a, b in zip(region[kind], w[1:])):
+            return f"region {region!r:.80} vs yaml {w!r:.80}"
+    return ""
 
 
 def difference(task, text):
@@ -508,19 +821,21 @@ def difference(task, text):
         got = getattr(task, key)
         if got != want[key] or type(got) is not type(want[key]):
             return f"{key}: parse {got!r:.80} vs yaml {want[key]!r:.80}"
+    if list(task.rules) != list(want["rules"]):
+        return f"rules: parse {list(task.rules)!r:.80} vs yaml {list(want['rules'])!r:.80}"
+    for name, rule in task.rules.items():
+        wrong = _rule_difference(rule, want["rules"][name])
+        if wrong:
+            return f"rule {name!r:.40}: {wrong}"
     if len(task.keyframes) != len(want["keyframes"]):
         return f"{len(task.keyframes)} keyframes vs yaml {len(want['keyframes'])}"
-    for i, (kf, (kind, obj, p, q)) in enumerate(zip(task.keyframes, want["keyframes"])):
+    for i, (kf, (kind, obj, fields)) in enumerate(zip(task.keyframes, want["keyframes"])):
         if (kf.index, kf.type, kf.object) != (i, kind, obj) or type(kf.object) is not str:
             return f"keyframe {i}: {kf.type} {kf.object!r:.40} vs yaml {kind} {obj!r:.40}"
-        if p is None:
-            if kf.position is not None:
-                return f"keyframe {i}: a pose where yaml has none"
-            continue
-        if [float(v) for v in kf.position] != p:
-            return f"keyframe {i}: position {list(kf.position)} vs yaml {p}"
-        if not all(math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-15) for a, b in zip(kf.orientation, q)):
-            return f"keyframe {i}: orientation {list(kf.orientation)} vs yaml {q}"
+        for key in _V2_FIELDS:
+            got, w = getattr(kf, key), fields.get(key)
+            if not _same(got, w, key in _NORMALISED):
+                return f"keyframe {i}: {key} {got!r:.80} vs yaml {w!r:.80}"
     return ""
 
 

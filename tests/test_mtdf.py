@@ -324,11 +324,12 @@ def test_every_duplicate_is_listed():
         "task (line 10): duplicate key 'object_descriptors' at line 10 (first at line 1)"]
 
 
-@pytest.mark.parametrize("version", ["true", "1.0", '"1"', "'1'", "2", "null", "[1]", "{1: 1}", "1" + "0" * 400])
-def test_version_must_be_the_integer_1(version):
+@pytest.mark.parametrize("version", ["true", "1.0", '"1"', "'1'", "3", "2.0", "null", "[1]", "{1: 1}",
+                                     "1" + "0" * 400])
+def test_version_must_be_the_integer_1(version):      # or 2 (tests/test_mtdf_v2.py)
     errs = refused_fast(doc(PICK + PLACE, extra=f"version: {version}\n"))
     assert len(errs) == 1 and errs[0].text.startswith("task (line 2): version: ") and \
-        "is not supported (this planner reads version 1, the integer)" in errs[0].text, errs
+        "is not supported (this planner reads version 1 or 2, the integer)" in errs[0].text, errs
 
 
 @pytest.mark.parametrize("version", ["1", "0x1", "+1", "!!int '1'"])
