@@ -17,8 +17,8 @@ Shortcuts: a straight stage only needs to be straight near the object, where the
 acts. The planner may give each piece of a section a shortcut path (planner.py: the lift and
 the retreat kept for their first few mm, the descent for its last, one collision-checked
 joint-space line between them), so the lift and the descent overlap the transport instead of
-running in series with it. The section keeps whichever of its planned and its shortcut paths
-is faster; a shortcut the verification finds in collision is given up for the planned path
+running in series with it. The section keeps the shortcut when no joint travels farther on
+it, else whichever of its planned and its shortcut paths is faster; a shortcut the verification finds in collision is given up for the planned path
 (the free motion OMPL found) and the program is timed again.
 
 `Program` collects a task's arm stages and gripper actions and builds the timed trajectory
@@ -277,14 +277,26 @@ class Program:
         planned one or its shortcut, whichever is faster and not given up)."""
         key = (sid, tuple(sorted(shrink.items())))
         if key not in self._cache:
-            timed = self._time_run(run, {k: v for k, v in shrink.items() if k != SHORTCUT})
+            corners = {k: v for k, v in shrink.items() if k != SHORTCUT}
             short = self._shortcut(run) if shrink.get(SHORTCUT, 1.0) > 0 else None
+            timed = None
             if short is not None:
-                timed_short = self._time_run(short, {k: v for k, v in shrink.items() if k != SHORTCUT})
-                if timed_short[0][-1] < timed[0][-1]:
-                    timed = timed_short
+                timed = self._time_run(short, corners)
+                # the planned path is timed only when it could be faster: not when no joint travels
+                # farther on the shortcut, nor when the shortcut takes no longer than its bound
+                if not _travels_less(short, run) and timed[0][-1] > self._bound(run):
+                    planned = self._time_run(run, corners)
+                    if planned[0][-1] <= timed[0][-1]:
+                        timed = planned
+            if timed is None:
+                timed = self._time_run(run, corners)
             self._cache[key] = timed
         return self._cache[key]
+
+    def _bound(self, run):
+        """A lower bound of any timing of the run's path: its slowest joint's minimum time."""
+        q = np.concatenate([r[3] for r in run])
+        return max(joint_minimum_time(q[:, i], self.vmax_arm[i], self.amax_arm[i]) for i in range(q.shape[1]))
 
     def _time_run(self, run, shrink):
         """The run's section path (its corners rounded within `shrink`) timed."""
@@ -443,6 +455,13 @@ class Program:
                          stage)
                 k = e + 1
         return b.build(), events, where
+
+
+def _travels_less(short, run):
+    """No joint travels farther along the shortcut's pieces than along the planned ones."""
+    def travel(pieces):
+        return sum(np.abs(np.diff(r[3], axis=0)).sum(axis=0) for r in pieces)
+    return bool(np.all(travel(short) <= travel(run) + 1e-9))
 
 
 @njit(cache=True)

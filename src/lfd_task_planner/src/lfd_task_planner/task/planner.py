@@ -644,7 +644,9 @@ class TaskPlanner:
                 t = tail[min(len(tail) - 2, far[-1] + 1):] if len(far) else tail
                 b = t[0]
             n = max(2, int(np.ceil(np.abs(b - a).max() / self.cfg.joint_step)) + 1)
-            if valid_batch(np.linspace(a, b, n)).all():
+            line = np.linspace(a, b, n)
+            # every 8th configuration first: a line that collides is mostly refused there
+            if valid_batch(line[::8]).all() and valid_batch(np.delete(line, np.s_[::8], axis=0)).all():
                 return h, free_motion.densify([a, b], self.cfg.path_step), t
             if keep >= longest:
                 return None, None, None
