@@ -194,6 +194,8 @@ def test_the_kr6_is_drawn_with_its_collada_meshes(kr6_twin, browser, tmp_path): 
     config = json.loads(get(port, "/config.json")[1])
     display = config["display"]
     assert display["meshes"] == len(visuals) and display["packages"] == ["kuka_kr6_support"], display
+    # and it says so: the vendor's meshes, robot_description's own (no extra set-up needed)
+    assert display["vendor_meshes"] is True and "robot_description's own 7 visual meshes" in display["reason"], display
     assert get(port, "/visual_description")[1].decode() == urdf
     for uri, _, collision in visuals.values():
         status, body, _ = get(port, f"/package/{uri[len('package://'):]}")

@@ -224,8 +224,14 @@ def choose_display(robot_description, find_package, visual_description=None, vis
     own = visual_meshes(robot)
 
     def fallback(reason):
+        # robot_description may carry the vendor's visual meshes itself (a generate_cell cell
+        # made with the real meshes): then those are drawn
+        drawn = any(pkg != "lfd_robots" for pkg in _packages(own)) and mesh_problem(own, find_package) is None
+        if drawn:
+            reason = (f"robot_description's own {len(own)} visual meshes of {', '.join(_packages(own))} "
+                      f"(no other display description: {reason})")
         return robot_description, {"source": "robot_description", "meshes": len(own), "packages": _packages(own),
-                                   "vendor_meshes": False, "reason": reason}
+                                   "vendor_meshes": drawn, "reason": reason}
 
     if visual_description:
         what, text, strict = "~visual_description", visual_description, True
