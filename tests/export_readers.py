@@ -5,7 +5,10 @@ the text with its own rules of the vendor's published grammar, raises GrammarErr
 the line when a rule is broken, and returns a Program: the joint targets in radians (after
 the format's unit conversion: the controller's axis values, before any joint convention)
 with their stop / blend flag and speed, the gripper actions as the output states they set,
-in program order, and the header comments (those before the first motion).
+in program order, and the header comments (those before the first motion). A linear move's
+target has no joint values: its `pose` is the TCP in the robot's base frame (4x4 nested
+lists, metres, read by the format's own angle convention), with its TCP speed (m/s) and the
+configuration data as written.
 
 Rules checked, per format:
 - RAPID (.mod): MODULE .. ENDMODULE around declarations and routines; identifiers (a letter
@@ -14,23 +17,34 @@ Rules checked, per format:
   tooldata: robhold, tframe with a unit quaternion, tload with a positive mass); every
   statement ends with ';'; MoveAbsJ ToJointPos, Speed [\\T:=time], Zone, Tool with declared
   data, a predefined speeddata and fine or a predefined zonedata; SetDO signal, 0|1;
-  WaitTime [\\InPos,] time; a PROC main.
+  WaitTime [\\InPos,] time; a PROC main. Linear moves: robtarget [[x,y,z],[q1..q4] unit,
+  [cf1,cf4,cf6,cfx] whole numbers with cfx 0..7, [6 external axes 9E9]]; speeddata
+  [v_tcp > 0, v_ori, v_leax, v_reax]; MoveL ToPoint, Speed (predefined or declared), Zone,
+  Tool [\\WObj:=wobj0]; ConfL \\On|\\Off (MoveL needs \\On: the configuration is kept).
 - INFORM (.JBI): /JOB, //NAME (at most 8 characters), //POS, ///NPOS C,BC,EC,P,BP,EX with
   the position counts as listed, ///TOOL, ///POSTYPE PULSE, ///PULSE, C00000.. numbered from 0
   without gaps, //INST, ///DATE YYYY/MM/DD HH:MM, ///ATTR from the known attributes, ///GROUP1,
   NOP first and END last; MOVJ Cnnnnn VJ=0.01..100.00 [PL=0..8] on defined positions (each
   used), DOUT OT#(n) ON|OFF, TIMER T=s, comments (') at most 32 characters; CRLF lines.
+  Linear moves: the position section switches with ///POSTYPE PULSE + ///PULSE and
+  ///POSTYPE ROBOT + ///RECTAN + ///RCONF (eight flags 0|1) before the positions of each
+  kind; a rectangular position is X,Y,Z (mm), Rx,Ry,Rz (deg, R = Rz Ry Rx); MOVL Cnnnnn
+  V=0.1..1500.0 [PL=0..8] on a rectangular position, MOVJ on a pulse position.
 - KRL (.src + .dat): optional & header lines; DEF name() .. END and DEFDAT name .. ENDDAT with
   the name of the file (at most 24 characters); declarations before the first statement;
   FOR .. ENDFOR balanced; E6AXIS aggregates with A1..A6 (and E1..E6) in the data list; the
   first motion an exact PTP to a full axis position (the BCO run); $VEL_AXIS and $ACC_AXIS
   1..100; an advance run stop (WAIT SEC 0) between the last motion and each $OUT; no C_PTP on
-  the motion before a gripper action.
+  the motion before a gripper action. Linear moves: LIN to a FRAME of the data list (A, B, C:
+  R = Rz(A) Ry(B) Rx(C)), never the first motion, after $BASE and $VEL.CP (0 < v <= 3 m/s)
+  are set; C_DIS needs $APO.CDIS, and is not allowed on the motion before a gripper action.
 - TP (.ls): /PROG name (at most 8), /ATTR with LINE_COUNT equal to the /MN lines, /MN lines
   numbered 1..n without gaps, each ending with ';'; J P[n] 1..100% FINE|CNT0..100; DO[n]=ON|OFF;
   WAIT t(sec); comments (!) at most 32 characters; /POS with one joint-representation entry
   (J1..J6 in deg, UF and UT as selected by UFRAME_NUM / UTOOL_NUM) per referenced P and none
-  unreferenced; /END last.
+  unreferenced; /END last. Linear moves: L P[n] 1..2000mm/sec FINE|CNT0..100 on a Cartesian
+  position (CONFIG : 'F|N U|D T|B, t1, t4, t6', X Y Z in mm, W P R in deg: R = Rz(R) Ry(P)
+  Rx(W)); J moves on joint positions.
 """
 import math
 import re
@@ -43,10 +57,14 @@ class GrammarError(AssertionError):
 
 @dataclass
 class Target:
-    q: list                   # radians, robot axes in controller order
-    stop: bool                # exact stop (fine, PL=0, no C_PTP, FINE)
+    q: list                   # radians, robot axes in controller order (None for a linear move)
+    stop: bool                # exact stop (fine, PL=0, no C_PTP / C_DIS, FINE)
     speed: float = None       # per cent of the axes' maximum speed (None: given as time or a named speed)
     time: float = None        # RAPID \T
+    linear: bool = False      # a linear move (MoveL, MOVL, LIN, L) to `pose`
+    pose: list = None         # the TCP in the robot's base frame: 4x4 nested lists, metres
+    tcp_speed: float = None   # m/s
+    config: tuple = None      # the configuration as written (confdata, RCONF flags, CONFIG string)
 
 
 @dataclass
@@ -72,6 +90,39 @@ def _header(lines, comment, motion):
 
 def _fail(where, why):
     raise GrammarError(f"{where}: {why}")
+
+
+def _rot(axis, deg):
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    if axis == "x":
+        return [[1, 0, 0], [0, c, -s], [0, s, c]]
+    if axis == "y":
+        return [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    return [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+
+
+def _mul(a, b):
+    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
+def _pose(mm, rotation):
+    """4x4 nested lists of a position in mm and a 3x3 rotation."""
+    return [rotation[i] + [mm[i] / 1000.0] for i in range(3)] + [[0.0, 0.0, 0.0, 1.0]]
+
+
+def _zyx(z, y, x):
+    """Rz(z) Ry(y) Rx(x), degrees."""
+    return _mul(_mul(_rot("z", z), _rot("y", y)), _rot("x", x))
+
+
+def _quaternion(q, where):
+    """Rotation of a unit quaternion (w, x, y, z)."""
+    if abs(math.sqrt(sum(v * v for v in q)) - 1.0) > 1e-5:
+        _fail(where, f"the quaternion {q} is not a unit quaternion")
+    w, x, y, z = q
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
 
 
 # ------------------------------------------------------------------------------------ RAPID
@@ -137,6 +188,8 @@ def _shape(v, shape):
 
 
 JOINTTARGET = (("n",) * 6, ("n",) * 6)
+ROBTARGET = (("n",) * 3, ("n",) * 4, ("n",) * 4, ("n",) * 6)
+SPEEDDATA = ("n",) * 4
 TOOLDATA = ("b", (("n",) * 3, ("n",) * 4), ("n", ("n",) * 3, ("n",) * 4, "n", "n", "n"))
 
 
@@ -168,6 +221,16 @@ def read_rapid(text, signals):
                 _fail(f"line {ln}", "a jointtarget is [[6 robot axes],[6 external axes]]")
             if typ == "tooldata" and not _shape(v, TOOLDATA):
                 _fail(f"line {ln}", "a tooldata is [robhold,[[x,y,z],[q1,q2,q3,q4]],[mass,[cog],[aom],ix,iy,iz]]")
+            if typ == "robtarget":
+                if not _shape(v, ROBTARGET):
+                    _fail(f"line {ln}", "a robtarget is [[x,y,z],[q1,q2,q3,q4],[cf1,cf4,cf6,cfx],[6 external axes]]")
+                _quaternion(v[1], f"line {ln}")
+                if any(c != int(c) for c in v[2]) or not 0 <= v[2][3] <= 7:
+                    _fail(f"line {ln}", "confdata holds whole numbers, cfx 0 to 7")
+                if any(abs(e) < 8.9e9 for e in v[3]):
+                    _fail(f"line {ln}", "external axes of a robot without them are 9E9")
+            if typ == "speeddata" and (not _shape(v, SPEEDDATA) or v[0] <= 0 or min(v) < 0):
+                _fail(f"line {ln}", "a speeddata is [v_tcp > 0, v_ori, v_leax, v_reax]")
             data[ident] = (typ, v)
             k += 1
             continue
@@ -191,10 +254,40 @@ def read_rapid(text, signals):
             if v[2][0] <= 0:
                 _fail(name, "a tool's load needs a mass above 0")
             prog.tool = {"trans_mm": v[1][0], "quat": q, "mass": v[2][0]}
+    confl = True                      # ConfL \On is the default after the program pointer is set to main
     for ln, code in procs["main"]:
         if not code.endswith(";"):
             _fail(f"line {ln}", "a statement ends with ';'")
         stmt = code[:-1].strip()
+        m = re.fullmatch(r"ConfL\s*\\(On|Off)", stmt)
+        if m:
+            confl = m.group(1) == "On"
+            continue
+        m = re.fullmatch(r"MoveL\s+(\w+)\s*,\s*(\w+)\s*,\s*(\w+)\s*,\s*(\w+)\s*(\\WObj\s*:=\s*(\w+))?", stmt)
+        if m:
+            target, speed, zone, tool, _, wobj = m.groups()
+            if data.get(target, ("",))[0] != "robtarget":
+                _fail(f"line {ln}", f"'{target}' is not a declared robtarget")
+            if speed in RAPID_SPEEDS:
+                v_tcp = None if speed == "vmax" else float(speed[1:])
+            elif data.get(speed, ("",))[0] == "speeddata":
+                v_tcp = data[speed][1][0]
+            else:
+                _fail(f"line {ln}", f"'{speed}' is neither a predefined nor a declared speeddata")
+            if zone != "fine" and zone not in RAPID_ZONES:
+                _fail(f"line {ln}", f"'{zone}' is neither fine nor a predefined zonedata")
+            if data.get(tool, ("",))[0] != "tooldata":
+                _fail(f"line {ln}", f"'{tool}' is not a declared tooldata")
+            if wobj not in (None, "wobj0"):
+                _fail(f"line {ln}", f"'{wobj}' is not a work object of this program (wobj0)")
+            if not confl:
+                _fail(f"line {ln}", "MoveL with ConfL \\Off: the configuration would not be kept")
+            rt = data[target][1]
+            prog.targets.append(Target(None, zone == "fine", linear=True, pose=_pose(rt[0], _quaternion(rt[1], target)),
+                                       tcp_speed=None if v_tcp is None else v_tcp / 1000.0,
+                                       config=tuple(int(c) for c in rt[2])))
+            prog.steps.append(("move", len(prog.targets) - 1))
+            continue
         m = re.fullmatch(r"MoveAbsJ\s+(\w+)\s*,\s*(\w+)\s*(?:\\T\s*:=\s*(" + _NUM + r"))?\s*,\s*(\w+)\s*,"
                          r"\s*(\w+)", stmt)
         if m:
@@ -276,17 +369,46 @@ def read_inform(raw, pulses_per_rad):
     i, m = nxt(r"///TOOL (\d+)", "///TOOL n")
     if int(m.group(1)) > 63:
         _fail(f"line {i}", "tool numbers are 0 to 63")
-    nxt(r"///POSTYPE PULSE", "///POSTYPE PULSE")
-    nxt(r"///PULSE", "///PULSE")
-    positions = {}
+    positions, kind, rconf = {}, None, None       # C number -> ("pulse", q) | ("rectan", pose, rconf)
     for n in range(npos[0]):
-        i, m = nxt(r"C(\d{5})=(-?\d+(?:,-?\d+)*)", f"position C{n:05d}")
+        while True:
+            i, line = next(it, (len(lines) + 1, ""))
+            m = re.fullmatch(r"///POSTYPE (PULSE|ROBOT)", line)
+            if m:
+                i, line = next(it, (len(lines) + 1, ""))
+                want = "///PULSE" if m.group(1) == "PULSE" else "///RECTAN"
+                if line != want:
+                    _fail(f"line {i}", f"expected {want} after ///POSTYPE {m.group(1)}, got '{line}'")
+                kind, rconf = ("pulse", None) if m.group(1) == "PULSE" else ("rectan", None)
+                continue
+            m = re.fullmatch(r"///RCONF ([01](?:,[01]){7})", line)
+            if m:
+                if kind != "rectan":
+                    _fail(f"line {i}", "///RCONF belongs to rectangular positions")
+                rconf = tuple(int(x) for x in m.group(1).split(","))
+                continue
+            break
+        if kind is None:
+            _fail(f"line {i}", "a position before ///POSTYPE says what kind it is")
+        if kind == "pulse":
+            m = re.fullmatch(r"C(\d{5})=(-?\d+(?:,-?\d+)*)", line)
+        else:
+            m = re.fullmatch(r"C(\d{5})=(" + _NUM + r"(?:," + _NUM + r"){5})", line)
+        if not m:
+            _fail(f"line {i}", f"expected {'a pulse' if kind == 'pulse' else 'a rectangular'} position C{n:05d}, "
+                  f"got '{line}'")
         if int(m.group(1)) != n:
             _fail(f"line {i}", f"positions are numbered from C00000 without gaps, got C{m.group(1)}")
-        pulses = [int(x) for x in m.group(2).split(",")]
-        if len(pulses) != len(pulses_per_rad):
-            _fail(f"line {i}", f"{len(pulses)} axes, the robot has {len(pulses_per_rad)}")
-        positions[m.group(1)] = [p / r for p, r in zip(pulses, pulses_per_rad)]
+        if kind == "pulse":
+            pulses = [int(x) for x in m.group(2).split(",")]
+            if len(pulses) != len(pulses_per_rad):
+                _fail(f"line {i}", f"{len(pulses)} axes, the robot has {len(pulses_per_rad)}")
+            positions[m.group(1)] = ("pulse", [p / r for p, r in zip(pulses, pulses_per_rad)])
+        else:
+            if rconf is None:
+                _fail(f"line {i}", "a rectangular position needs ///RCONF (the robot's form) before it")
+            x, y, z, rx, ry, rz = (float(v) for v in m.group(2).split(","))
+            positions[m.group(1)] = ("rectan", _pose([x, y, z], _zyx(rz, ry, rx)), rconf)
     nxt(r"//INST", f"//INST after the {npos[0]} positions that ///NPOS counts")
     nxt(r"///DATE \d{4}/(0[1-9]|1[0-2])/(0[1-9]|[12]\d|3[01]) ([01]\d|2[0-3]):[0-5]\d", "///DATE YYYY/MM/DD HH:MM")
     i, line = next(it)
@@ -316,10 +438,27 @@ def read_inform(raw, pulses_per_rad):
             c, vj, pl = m.groups()
             if c not in positions:
                 _fail(f"line {i}", f"C{c} is not in the position section")
+            if positions[c][0] != "pulse":
+                _fail(f"line {i}", f"this reader reads MOVJ to pulse positions; C{c} is rectangular")
             if not 0.01 <= float(vj) <= 100.0:
                 _fail(f"line {i}", "VJ is 0.01 to 100.00 %")
             used.add(c)
-            prog.targets.append(Target(positions[c], pl is None or pl == "0", speed=float(vj)))
+            prog.targets.append(Target(positions[c][1], pl is None or pl == "0", speed=float(vj)))
+            prog.steps.append(("move", len(prog.targets) - 1))
+            continue
+        m = re.fullmatch(r"MOVL C(\d{5}) V=(\d{1,4}\.\d)(?: PL=([0-8]))?", line)
+        if m:
+            c, v, pl = m.groups()
+            if c not in positions:
+                _fail(f"line {i}", f"C{c} is not in the position section")
+            if positions[c][0] != "rectan":
+                _fail(f"line {i}", f"this reader reads MOVL to rectangular positions; C{c} is in pulses")
+            if not 0.1 <= float(v) <= 1500.0:
+                _fail(f"line {i}", "V is 0.1 to 1500.0 mm/s")
+            used.add(c)
+            _, pose, rc = positions[c]
+            prog.targets.append(Target(None, pl is None or pl == "0", linear=True, pose=pose,
+                                       tcp_speed=float(v) / 1000.0, config=rc))
             prog.steps.append(("move", len(prog.targets) - 1))
             continue
         m = re.fullmatch(r"DOUT OT#\((\d+)\) (ON|OFF)", line)
@@ -335,7 +474,7 @@ def read_inform(raw, pulses_per_rad):
         _fail("job", "a job ends with END")
     if used != set(positions):
         _fail("job", f"positions never used: {sorted(set(positions) - used)}")
-    prog.header = _header(lines, r"'(.*)$", r"MOVJ\b")
+    prog.header = _header(lines, r"'(.*)$", r"MOV[JL]\b")
     return prog
 
 
@@ -388,9 +527,10 @@ def read_krl(src, dat, stem, outputs):
         _fail(f".dat line {ln}", f"not a declaration this reader knows: {code}")
     prog = Program(stem)
     decls_done, depth, vel, acc = False, 0, None, None
+    base, vel_cp, cdis, tool = None, None, None, None
     ints = set()
     since_motion_stop = True          # an advance run stop since the last motion
-    pending_ptp = None                # the last PTP (must be exact before a gripper action)
+    pending_ptp = None                # the last motion (must be exact before a gripper action)
     for ln, code in s[1:-1]:
         m = re.fullmatch(r"DECL\s+INT\s+(\w+)", code)
         if m:
@@ -427,8 +567,48 @@ def read_krl(src, dat, stem, outputs):
                 _fail(f".src line {ln}", "$APO.CPTP is 1 to 100 %")
             continue
         if re.fullmatch(r"\$TOOL\s*=\s*(\w+)", code):
-            if code.split("=")[1].strip().upper() not in frames:
+            tool = code.split("=")[1].strip().upper()
+            if tool not in frames:
                 _fail(f".src line {ln}", "the tool frame is not in the data list")
+            prog.tool = frames[tool]
+            continue
+        m = re.fullmatch(r"\$BASE\s*=\s*(\$NULLFRAME|\w+)", code)
+        if m:
+            base = m.group(1).upper()
+            if base != "$NULLFRAME" and base not in frames:
+                _fail(f".src line {ln}", "the base frame is not in the data list")
+            continue
+        if re.fullmatch(r"\$ORI_TYPE\s*=\s*#(VAR|CONSTANT|JOINT)", code):
+            continue
+        m = re.fullmatch(r"\$APO\.CDIS\s*=\s*(" + _NUM + ")", code)
+        if m:
+            cdis = float(m.group(1))
+            if cdis <= 0:
+                _fail(f".src line {ln}", "$APO.CDIS is a distance above 0 mm")
+            continue
+        m = re.fullmatch(r"\$VEL\.CP\s*=\s*(" + _NUM + ")", code)
+        if m:
+            vel_cp = float(m.group(1))
+            if not 0 < vel_cp <= 3.0:
+                _fail(f".src line {ln}", "$VEL.CP is above 0 and at most 3 m/s")
+            continue
+        m = re.fullmatch(r"LIN\s+(\w+)(\s+C_DIS)?", code)
+        if m:
+            point = m.group(1).upper()
+            if point not in frames or point == tool:
+                _fail(f".src line {ln}", f"{point} is not a FRAME target of the data list")
+            if not prog.targets:
+                _fail(f".src line {ln}", "the first motion (BCO run) is a PTP to a full axis position")
+            if base is None or vel_cp is None:
+                _fail(f".src line {ln}", "a LIN before $BASE and $VEL.CP are set")
+            if m.group(2) and cdis is None:
+                _fail(f".src line {ln}", "C_DIS before $APO.CDIS is set")
+            f = frames[point]
+            prog.targets.append(Target(None, m.group(2) is None, linear=True,
+                                       pose=_pose([f["X"], f["Y"], f["Z"]], _zyx(f["A"], f["B"], f["C"])),
+                                       tcp_speed=vel_cp, config=None))
+            prog.steps.append(("move", len(prog.targets) - 1))
+            since_motion_stop, pending_ptp = False, (ln, m.group(2) is None)
             continue
         if re.fullmatch(r"\$LOAD\.M\s*=\s*" + _NUM, code):
             if float(code.split("=")[1]) <= 0:
@@ -462,7 +642,7 @@ def read_krl(src, dat, stem, outputs):
                 _fail(f".src line {ln}", "an output after a motion needs an advance run stop (WAIT SEC 0) first, "
                       "or it switches before the robot arrives")
             if pending_ptp and not pending_ptp[1]:
-                _fail(f".src line {pending_ptp[0]}", "the motion before a gripper action is approximated (C_PTP)")
+                _fail(f".src line {pending_ptp[0]}", "the motion before a gripper action is approximated (C_PTP / C_DIS)")
             n = int(m.group(1))
             if n not in outputs:
                 _fail(f".src line {ln}", f"$OUT[{n}] is not a gripper output of the cell")
@@ -471,7 +651,7 @@ def read_krl(src, dat, stem, outputs):
         _fail(f".src line {ln}", f"not a statement this reader knows: {code}")
     if depth:
         _fail(".src", "FOR without ENDFOR")
-    prog.header = _header(src.split("\n"), r"[^;]*;(.*)$", r"\s*PTP\b")
+    prog.header = _header(src.split("\n"), r"[^;]*;(.*)$", r"\s*(PTP|LIN)\b")
     return prog
 
 
@@ -527,7 +707,16 @@ def read_tp(text, outputs):
             if not 1 <= int(speed) <= 100 or (cnt is not None and int(cnt) > 100):
                 _fail(f"/MN line {n}", "joint speed 1-100 %, CNT 0-100")
             refs.append(int(k))
-            prog.targets.append((int(k), term == "FINE", float(speed)))
+            prog.targets.append((int(k), term == "FINE", float(speed), False))
+            prog.steps.append(("move", len(prog.targets) - 1))
+            continue
+        mm = re.fullmatch(r"L P\[(\d+)\] (\d+)mm/sec (FINE|CNT(\d+))", body)
+        if mm:
+            k, speed, term, cnt = mm.groups()
+            if not 1 <= int(speed) <= 2000 or (cnt is not None and int(cnt) > 100):
+                _fail(f"/MN line {n}", "linear speed 1-2000 mm/sec, CNT 0-100")
+            refs.append(int(k))
+            prog.targets.append((int(k), term == "FINE", float(speed), True))
             prog.steps.append(("move", len(prog.targets) - 1))
             continue
         mm = re.fullmatch(r"DO\[(\d+)\]=(ON|OFF)", body)
@@ -555,16 +744,36 @@ def read_tp(text, outputs):
     for k, e_uf, e_ut, joints in entries:
         if (int(e_uf), int(e_ut)) != (uf, ut):
             _fail(f"P[{k}]", f"UF {e_uf} / UT {e_ut}, the program selects UFRAME_NUM={uf}, UTOOL_NUM={ut}")
+        if int(k) in defined:
+            _fail(f"P[{k}]", "defined twice")
+        cm = re.match(r"CONFIG : '([FN]) ([UD]) ([TB]), (-?\d+), (-?\d+), (-?\d+)',\s*(.*)$", joints, re.S)
+        if cm:
+            vals = dict(re.findall(r"([XYZWPR]) =\s*(" + _NUM + r")\s*(?:mm|deg)", cm.group(7)))
+            if sorted(vals) != sorted("XYZWPR") or len(re.findall(r"[XYZWPR] =", cm.group(7))) != 6:
+                _fail(f"P[{k}]", "a Cartesian position has X, Y, Z (mm) and W, P, R (deg)")
+            x, y, z, w, p, r = (float(vals[c]) for c in "XYZWPR")
+            config = (cm.group(1), cm.group(2), cm.group(3)) + tuple(int(cm.group(i)) for i in (4, 5, 6))
+            defined[int(k)] = ("cartesian", _pose([x, y, z], _zyx(r, p, w)), config)
+            continue
         vals = re.findall(r"J(\d)=\s*(" + _NUM + r") deg", joints)
         if [int(j) for j, _ in vals] != [1, 2, 3, 4, 5, 6]:
             _fail(f"P[{k}]", "a joint-representation position has J1..J6 in deg")
-        if int(k) in defined:
-            _fail(f"P[{k}]", "defined twice")
-        defined[int(k)] = [math.radians(float(v)) for _, v in vals]
+        defined[int(k)] = ("joint", [math.radians(float(v)) for _, v in vals])
     if re.sub(r"P\[\d+\]\{.*?\};", "", pos_text, flags=re.S).strip():
         _fail("/POS", "text that is no position entry")
     if set(refs) != set(defined):
         _fail("/POS", f"positions referenced {sorted(set(refs))} but defined {sorted(defined)}")
-    prog.targets = [Target(defined[k], stop, speed=speed) for k, stop, speed in prog.targets]
-    prog.header = _header(mn, r"\s*\d+:\s*!(.*);$", r"\s*\d+:J P\[")
+    targets = []
+    for k, stop, speed, linear in prog.targets:
+        kind = defined[k][0]
+        if linear and kind != "cartesian" or not linear and kind != "joint":
+            _fail(f"P[{k}]", f"a{' linear' if linear else ' joint'} move to a {kind} position (this reader reads "
+                  f"J moves to joint and L moves to Cartesian positions)")
+        if linear:
+            targets.append(Target(None, stop, linear=True, pose=defined[k][1], tcp_speed=speed / 1000.0,
+                                  config=defined[k][2]))
+        else:
+            targets.append(Target(defined[k][1], stop, speed=speed))
+    prog.targets = targets
+    prog.header = _header(mn, r"\s*\d+:\s*!(.*);$", r"\s*\d+:[JL] P\[")
     return prog

@@ -11,8 +11,9 @@ program is written only when that check passes. Settings per cell:
 robots/<cell>/config/export.yaml (config.py). Joint values are written as the controller
 counts its axes: the cell's joint convention (controller.yaml `joint_convention`,
 lfd_task_planner.description.joint_convention) is applied to every joint target and named in the
-program's header. docs/export.md describes the formats, the check and how to load each
-program.
+program's header. The path stages of a plan (trajectory, articulate, insert keyframes) become
+linear moves at the path speed (linear.py). docs/export.md describes the formats, the check
+and how to load each program.
 """
 import dataclasses
 from dataclasses import dataclass, field
@@ -51,12 +52,15 @@ class ExportResult:
 
     def summary(self):
         st = self.stats
+        linear = (f"; {st.linear_moves} linear moves on the path stages, their lines within "
+                  f"{st.max_path_deviation_m * 1000:.2f} mm / {st.max_path_deviation_rad:.4f} rad of the planned TCP "
+                  f"path") if st.linear_moves else ""
         return (f"{self.cell.name}: {st.moves} moves ({st.blended} blended, {st.stops} stops), "
                 f"{st.gripper_actions} gripper actions from {st.planned_points} planned points; largest deviation "
                 f"{st.max_deviation_m * 1000:.2f} mm / {st.max_deviation_rad:.4f} rad (corner regions "
                 f"{st.max_corner_deviation_m * 1000:.1f} mm); clearance at least {st.clearance_m * 1000:.1f} mm "
                 f"(plan {st.planned_clearance_m * 1000:.1f} mm, cap {st.clearance_cap_m * 1000:.0f} mm); "
-                f"{st.checked_configurations} states checked in {st.check_seconds:.2f} s")
+                f"{st.checked_configurations} states checked in {st.check_seconds:.2f} s{linear}")
 
 
 def _warnings(cell, fmt):

@@ -1,9 +1,11 @@
 """What the four writers share: program names, speed shares in percent, the comment text of
-each step, the joint convention's header text and the controller's axis values, and the
-tool frame in each vendor's angle convention."""
+each step, the joint convention's header text and the controller's axis values, the tool
+frame in each vendor's angle convention, and for linear moves the Cartesian target and the
+arm's posture (configuration) at it."""
 import math
 import re
 import textwrap
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -111,15 +113,30 @@ def fixed_xyz_deg(r):
 def header_lines(reduction, cell, source):
     """The facts every program states at its top, as plain sentences."""
     st = reduction.stats
+    if st.linear_moves:
+        counts = [f"{st.moves} moves ({st.moves - st.linear_moves} joint, {st.linear_moves} linear, "
+                  f"{st.blended} blended), {st.gripper_actions} gripper actions."]
+        deviation = [f"largest deviation from the plan {1000 * st.max_deviation_m:.1f} mm (TCP) on joint moves,",
+                     f"{1000 * st.max_path_deviation_m:.2f} mm / {st.max_path_deviation_rad:.4f} rad on linear moves "
+                     f"(their lines solved by IK, in the planned configuration)."]
+    else:
+        counts = [f"{st.moves} joint moves ({st.blended} blended), {st.gripper_actions} gripper actions."]
+        deviation = [f"largest deviation from the plan {1000 * st.max_deviation_m:.1f} mm (TCP)."]
     return [
         ascii_text(f"Exported by lfd_task_planner export_program, cell {cell.name}, from {source}."),
-        f"{st.moves} joint moves ({st.blended} blended), {st.gripper_actions} gripper actions.",
+        *counts,
         f"Every move and corner was checked collision-free ({st.checked_configurations} states),",
         f"held object attached; clearance kept at least {1000 * st.clearance_m:.1f} mm,",
-        f"largest deviation from the plan {1000 * st.max_deviation_m:.1f} mm (TCP).",
+        *deviation,
         "The first move, from where the robot stands to the start, is not checked.",
         convention_line(cell),
     ]
+
+
+def frame_line(cell):
+    """Where the Cartesian targets of linear moves are given (programs with linear moves)."""
+    return ascii_text(f"Linear moves: TCP targets in the robot's base frame (link '{cell.base_link}'), mm; the tool "
+                      f"is the TCP '{cell.tcp}' in the flange '{cell.flange_link}'.")
 
 
 def convention_line(cell):
@@ -148,3 +165,74 @@ def steps_with_index(reduction):
         elif isinstance(s, GripperAction):
             out.append((None, s))
     return out
+
+
+# --------------------------------------------------------------------- linear moves
+@dataclass
+class Posture:
+    """The three choices of a 6-axis arm's configuration at a joint position, and the
+    controller's axis values there (deg)."""
+    front: bool            # the wrist centre in front of axis 1 (in the arm's direction, which turns with axis 1)
+    above: bool            # the wrist centre in front of the lower arm (axis 2 -> axis 3): elbow up
+    wrist_positive: bool   # axis 5 >= 0 as the controller counts it
+    degrees: np.ndarray    # controller axis values, degrees
+
+
+def _line_point(p1, w1, p2, w2):
+    """Midpoint of the closest points of two lines (p2 when they are parallel)."""
+    d = p1 - p2
+    a, b, c = w1 @ w1, w1 @ w2, w2 @ w2
+    den = a * c - b * b
+    if abs(den) < 1e-12:
+        return p2
+    s = (b * (w2 @ d) - c * (w1 @ d)) / den
+    t = (a * (w2 @ d) - b * (w1 @ d)) / den
+    return 0.5 * ((p1 + s * w1) + (p2 + t * w2))
+
+
+def _arm_geometry(cell, q):
+    """(axis points and directions of the six arm joints, wrist centre) in the root frame."""
+    model = cell.model
+    tf = model.link_transforms(dict(zip(cell.arm_joints, np.asarray(q, float))))
+    pts, dirs = [], []
+    for name in cell.arm_joints:
+        j = model.joints[name]
+        t = tf[j.child]
+        pts.append(t[:3, 3])
+        w = t[:3, :3] @ np.asarray(j.axis, float)
+        dirs.append(w / np.linalg.norm(w))
+    return pts, dirs, _line_point(pts[3], dirs[3], pts[4], dirs[4])
+
+
+def posture(cell, q):
+    """Posture of URDF arm joint values q (rad), by the arm's geometry (not by joint ranges):
+    front / behind axis 1, in front of / behind the lower arm, the sign of axis 5."""
+    if len(cell.arm_joints) != 6:
+        raise ExportError(f"cell '{cell.name}': linear moves are written for 6-axis arms (their configuration "
+                          f"data), this arm has {len(cell.arm_joints)} axes")
+    q = np.asarray(q, float)
+    pts, dirs, wc = _arm_geometry(cell, q)
+    # the arm's forward direction: where the wrist centre lies with only axis 1 turned
+    z = np.zeros(6)
+    z[0] = q[0]
+    p0, d0, w0 = _arm_geometry(cell, z)
+    f = (w0 - p0[0]) - ((w0 - p0[0]) @ d0[0]) * d0[0]
+    front = float((wc - pts[0]) @ f) > 0.0
+    # in front of the lower arm: the side of the line axis 2 -> axis 3 the wrist centre is on
+    # at the zero position (the usual arms' elbow-up branch)
+    pz, dz, wz = _arm_geometry(cell, np.zeros(6))
+    sign = np.sign(np.cross(dz[1], pz[2] - pz[1]) @ (wz - pz[1])) or 1.0
+    above = float(sign * np.cross(dirs[1], pts[2] - pts[1]) @ (wc - pts[1])) > 0.0
+    deg = controller_degrees(cell, q)
+    return Posture(front, above, bool(deg[4] >= 0.0), deg)
+
+
+def target_mm(step):
+    """(x, y, z) in mm and the rotation matrix of a linear move's TCP target."""
+    return 1000.0 * step.pose[:3, 3], step.pose[:3, :3]
+
+
+def speed_mm_s(step, decimals=1):
+    """The linear move's TCP speed in mm/s, rounded to `decimals` (at least one step of it)."""
+    v = round(1000.0 * step.tcp_speed, decimals)
+    return max(v, 10.0 ** -decimals)

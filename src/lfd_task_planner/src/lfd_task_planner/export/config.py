@@ -25,6 +25,7 @@ class GripperSettings:
 class ExportConfig:
     name: str = "LFD_TASK"
     flange_link: str = ""             # the controller's zero-tool frame; "" = tool0, else the arm's tip
+    base_link: str = ""               # the controller's base frame (Cartesian targets); "" = base, else the chain's base
     gripper: GripperSettings = None
     tool_mass_kg: float = 1.0
     tool_cog_m: tuple = (0.0, 0.0, 0.05)
@@ -36,6 +37,8 @@ class ExportConfig:
     max_motion_m: float = 0.005
     straight_tolerance_m: float = 0.002
     free_tolerance_m: float = 0.02
+    path_tolerance_m: float = 0.001       # linear moves of a path stage: TCP from the planned TCP path
+    path_tolerance_rad: float = 0.01      # and the tool's orientation
     rapid: dict = field(default_factory=dict)
     inform: dict = field(default_factory=dict)
     krl: dict = field(default_factory=dict)
@@ -58,17 +61,17 @@ class ExportConfig:
         return out
 
 
-_TOP = {"name", "flange_link", "examples", "gripper", "tool", "motion", "check", "reduction"} | set(FORMATS)
+_TOP = {"name", "flange_link", "base_link", "examples", "gripper", "tool", "motion", "check", "reduction"} | set(FORMATS)
 _SECTIONS = {
     "gripper": {"close", "open", "settle_s"},
     "tool": {"mass_kg", "cog_m"},
     "motion": {"first_move_percent", "max_speed_percent", "blend"},
     "check": {"clearance_m", "clearance_slack_m", "max_motion_m"},
-    "reduction": {"straight_tolerance_m", "free_tolerance_m"},
-    "rapid": {"signals", "tool_name", "zone", "first_speed", "module"},
-    "inform": {"pulses_per_degree", "pulses_per_radian", "pulses_example", "outputs", "tool", "pl", "job"},
-    "krl": {"outputs", "cptp", "acc_percent", "name"},
-    "tp": {"outputs", "cnt", "uframe", "utool", "name"},
+    "reduction": {"straight_tolerance_m", "free_tolerance_m", "path_tolerance_m", "path_tolerance_rad"},
+    "rapid": {"signals", "tool_name", "zone", "path_zone", "first_speed", "module"},
+    "inform": {"pulses_per_degree", "pulses_per_radian", "pulses_example", "outputs", "tool", "pl", "path_pl", "job"},
+    "krl": {"outputs", "cptp", "cdis", "acc_percent", "name"},
+    "tp": {"outputs", "cnt", "path_cnt", "uframe", "utool", "name"},
 }
 
 
@@ -139,6 +142,8 @@ def parse(data, source="export.yaml"):
         cfg.name = name
     if "flange_link" in data:
         cfg.flange_link = str(data["flange_link"])
+    if "base_link" in data:
+        cfg.base_link = str(data["base_link"])
     examples = data.get("examples") or []
     if not isinstance(examples, list) or any(e not in _TOP - {"examples", "name"} for e in examples):
         _fail(source, "examples", f"must list the sections whose values are examples (of "
@@ -173,6 +178,10 @@ def parse(data, source="export.yaml"):
                                        r.get("straight_tolerance_m", cfg.straight_tolerance_m), 0.0001, 1)
     cfg.free_tolerance_m = _number(source, "reduction.free_tolerance_m",
                                    r.get("free_tolerance_m", cfg.free_tolerance_m), 0.0001, 10)
+    cfg.path_tolerance_m = _number(source, "reduction.path_tolerance_m",
+                                   r.get("path_tolerance_m", cfg.path_tolerance_m), 0.00005, 0.1)
+    cfg.path_tolerance_rad = _number(source, "reduction.path_tolerance_rad",
+                                     r.get("path_tolerance_rad", cfg.path_tolerance_rad), 0.0001, 1)
     # per format -------------------------------------------------------------------------
     ra = dict(data["rapid"])
     if "signals" in ra:
@@ -183,8 +192,9 @@ def parse(data, source="export.yaml"):
             if not isinstance(v, str) or not v.replace("_", "").isalnum() or not v[0].isalpha() or len(v) > 32:
                 _fail(source, f"rapid.{key}", f"must be a RAPID name (letter first, letters, digits, _, "
                       f"at most 32), got {v!r}")
-    if "zone" in ra and not _rapid_zone(ra["zone"]):
-        _fail(source, "rapid.zone", f"must be a predefined zone z0 .. z200, got {ra['zone']!r}")
+    for key in ("zone", "path_zone"):
+        if key in ra and not _rapid_zone(ra[key]):
+            _fail(source, f"rapid.{key}", f"must be a predefined zone z0 .. z200, got {ra[key]!r}")
     if "first_speed" in ra and not _rapid_speed(ra["first_speed"]):
         _fail(source, "rapid.first_speed", f"must be a predefined speed v5 .. v7000, got {ra['first_speed']!r}")
     cfg.rapid = ra
@@ -205,8 +215,9 @@ def parse(data, source="export.yaml"):
         inf["outputs"] = _number_map(source, "inform.outputs", inf["outputs"])
     if "tool" in inf:
         inf["tool"] = _number(source, "inform.tool", inf["tool"], 0, 63, integer=True)
-    if "pl" in inf:
-        inf["pl"] = _number(source, "inform.pl", inf["pl"], 0, 8, integer=True)
+    for key in ("pl", "path_pl"):
+        if key in inf:
+            inf[key] = _number(source, f"inform.{key}", inf[key], 0, 8, integer=True)
     if "job" in inf:
         _check_name(source, "inform.job", inf["job"], 8)
     cfg.inform = inf
@@ -215,6 +226,8 @@ def parse(data, source="export.yaml"):
         kr["outputs"] = _number_map(source, "krl.outputs", kr["outputs"])
     if "cptp" in kr:
         kr["cptp"] = _number(source, "krl.cptp", kr["cptp"], 1, 100, integer=True)
+    if "cdis" in kr:
+        kr["cdis"] = _number(source, "krl.cdis", kr["cdis"], 0.1, 100)
     if "acc_percent" in kr:
         kr["acc_percent"] = _number(source, "krl.acc_percent", kr["acc_percent"], 1, 100, integer=True)
     if "name" in kr:
@@ -223,8 +236,9 @@ def parse(data, source="export.yaml"):
     tp = dict(data["tp"])
     if "outputs" in tp:
         tp["outputs"] = _number_map(source, "tp.outputs", tp["outputs"])
-    if "cnt" in tp:
-        tp["cnt"] = _number(source, "tp.cnt", tp["cnt"], 0, 100, integer=True)
+    for key in ("cnt", "path_cnt"):
+        if key in tp:
+            tp[key] = _number(source, f"tp.{key}", tp[key], 0, 100, integer=True)
     for key in ("uframe", "utool"):
         if key in tp:
             tp[key] = _number(source, f"tp.{key}", tp[key], 0, 10, integer=True)

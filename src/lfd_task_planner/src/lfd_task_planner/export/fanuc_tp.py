@@ -5,12 +5,21 @@ time), the gripper as DO[]=ON/OFF followed by WAIT (sec), and the positions in j
 representation (J1-J6 in degrees as the controller counts them: the cell's joint convention,
 e.g. fanuc_driver's J2/J3 linkage, is applied and named in the header comments). LINE_COUNT
 in /ATTR is the number of /MN lines. The tool frame cannot be defined in a TP program: its
-values are given in a comment for the UTOOL the program selects."""
+values are given in a comment for the UTOOL the program selects.
+
+Linear moves (the path stages): `L P[n] v mm/sec FINE` where the plan stops and `CNTn`
+(tp.path_cnt, 10) elsewhere, v the path speed; the position in Cartesian representation in
+UFRAME 0 (the world frame, the robot's base frame: ROS-Industrial's `base` link), X, Y, Z in
+mm, W, P, R in degrees (R = Rz(R) Ry(P) Rx(W)), with CONFIG 'F/N U/D T/B, t1, t4, t6' of the
+planned configuration (flip: J5 >= 0, up: the wrist centre in front of the lower arm, T: in
+front of the J1 axis; the turn numbers of J1, J4, J6: 0 for -179..179 deg, 1 for 180..539,
+-1 for -539..-180)."""
 import datetime
+import math
 
 
-from .common import (controller_degrees, convention_comments, short, fixed_xyz_deg, outputs_for, percent,
-                     program_name, steps_with_index)
+from .common import (controller_degrees, convention_comments, short, fixed_xyz_deg, outputs_for, percent, posture,
+                     program_name, speed_mm_s, steps_with_index, target_mm)
 from .waypoints import Move
 
 EXTENSION = ".ls"
@@ -49,10 +58,19 @@ def write(reduction, cell, name=None, source="the plan", date=None):
           _comment(f"UTOOL {ut}: X{_z(1000 * t[0, 3])} Y{_z(1000 * t[1, 3])} Z{_z(1000 * t[2, 3])}"),
           _comment(f"UTOOL {ut}: W{_z(w)} P{_z(p)} R{_z(r)}")]
     mn += [_comment(text) for text in convention_comments(cell, COMMENT_LIMIT)]
+    if st.linear_moves:
+        mn.append(_comment(f"L: UFRAME {uf} = BASE {cell.base_link}"))
     mn += [f"UFRAME_NUM={uf} ;", f"UTOOL_NUM={ut} ;"]
     pos = []
+    path_cnt = tc.get("path_cnt", 10)
     for n, step in steps_with_index(reduction):
-        if isinstance(step, Move):
+        if isinstance(step, Move) and step.linear:
+            k = n + 1
+            mn.append(_comment(short(step)))
+            mm_s = max(1, int(round(speed_mm_s(step, 0))))
+            mn.append(f"L P[{k}] {mm_s}mm/sec {'FINE' if step.stop else f'CNT{path_cnt}'} ;")
+            pos.append(cartesian_position(cell, step, k, uf, ut))
+        elif isinstance(step, Move):
             k = n + 1
             speed = int(cfg.first_move_percent) if step.first else int(percent(step.speed, 1, cfg.max_speed_percent))
             mn.append(_comment(short(step)))
@@ -74,8 +92,31 @@ def write(reduction, cell, name=None, source="the plan", date=None):
         "      BUSY_LAMP_OFF\t= 0,", "      ABORT_REQUEST\t= 0,", "      PAUSE_REQUEST\t= 0;",
         "DEFAULT_GROUP\t= 1,*,*,*,*;", "CONTROL_CODE\t= 00000000 00000000;", "/MN"]
     for i, text in enumerate(mn, start=1):
-        lines.append(f"{i:4d}:{text}" if text.startswith("J ") else f"{i:4d}:  {text}")
+        lines.append(f"{i:4d}:{text}" if text.startswith(("J ", "L ")) else f"{i:4d}:  {text}")
     lines.append("/POS")
     lines += pos
     lines.append("/END")
     return {EXTENSION: "\n".join(lines) + "\n"}
+
+
+def turn_number(deg):
+    """Fanuc's turn number of an axis value: 0 for -179..179 deg, 1 for 180..539, -1 for -539..-180."""
+    return int(math.copysign(math.floor((abs(deg) + 180.0) / 360.0), deg))
+
+
+def config(cell, q):
+    """The CONFIG string of URDF arm joint values q."""
+    pose = posture(cell, q)
+    deg = pose.degrees
+    letters = f"{'F' if pose.wrist_positive else 'N'} {'U' if pose.above else 'D'} {'T' if pose.front else 'B'}"
+    return f"{letters}, {turn_number(deg[0])}, {turn_number(deg[3])}, {turn_number(deg[5])}"
+
+
+def cartesian_position(cell, step, k, uf, ut):
+    """The /POS entry of a linear move's target."""
+    pos, rot = target_mm(step)
+    w, p, r = fixed_xyz_deg(rot)
+    xyz = ",\t".join(f"{axis} = {round(v, 3) + 0.0:9.3f}  mm" for axis, v in zip("XYZ", pos))
+    wpr = ",\t".join(f"{axis} = {round(v, 3) + 0.0:9.3f} deg" for axis, v in zip("WPR", (w, p, r)))
+    return (f"P[{k}]{{\n   GP1:\n\tUF : {uf}, UT : {ut},\t\tCONFIG : '{config(cell, step.q)}',\n"
+            f"\t{xyz},\n\t{wpr}\n}};")

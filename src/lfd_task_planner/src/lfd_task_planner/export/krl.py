@@ -3,10 +3,17 @@ joint convention) in the data list, PTP to each with $VEL_AXIS set per move (per
 axes' maximum speed, the share the move's leading axis needs to keep the planned time) and
 $ACC_AXIS once, C_PTP with $APO.CPTP where the corner may be blended, the gripper as $OUT[]
 after WAIT SEC 0 (an advance run stop, so the outputs switch when the robot has arrived)
-followed by WAIT SEC (the settle time). The DEF and DEFDAT names are the file name."""
+followed by WAIT SEC (the settle time). The DEF and DEFDAT names are the file name.
 
-from .common import (controller_degrees, describe, euler_zyx_deg, header_lines, outputs_for, percent, program_name,
-                     steps_with_index)
+Linear moves (the path stages): LIN to a FRAME of the data list (the TCP of TOOL_LFD in the
+robot's base frame: $BASE=$NULLFRAME, with ROBROOT at WORLD as for a robot on the floor; mm,
+ABC in degrees) with $VEL.CP the path speed in m/s and $ORI_TYPE=#VAR, exact where the plan
+stops and C_DIS ($APO.CDIS = krl.cdis, 1 mm) elsewhere. A FRAME carries no Status and Turn:
+a CP motion ignores them and keeps the configuration it starts in, the planned one (the
+motion into a path stage is a PTP to its planned joint values)."""
+
+from .common import (controller_degrees, describe, euler_zyx_deg, frame_line, header_lines, outputs_for, percent,
+                     program_name, speed_mm_s, steps_with_index, target_mm)
 from .waypoints import Move
 
 EXTENSIONS = (".src", ".dat")
@@ -44,12 +51,24 @@ def write(reduction, cell, name=None, source="the plan"):
             f"    $ACC_AXIS[AX]={kc.get('acc_percent', 50)}",
             "  ENDFOR",
             f"  $APO.CPTP={kc.get('cptp', 10)}"]
+    if reduction.stats.linear_moves:
+        src += [f"  ; {frame_line(cell)}",
+                "  $BASE=$NULLFRAME",
+                "  $ORI_TYPE=#VAR",
+                f"  $APO.CDIS={_f(kc.get('cdis', 1.0), 1)}"]
     dat = ["&ACCESS RVP", "&REL 1", f"DEFDAT {prog}",
            f"  ; Joint targets of {prog}.src (degrees), and the tool: the cell's TCP in tool0 (mm, ABC in degrees).",
            f"  DECL FRAME TOOL_LFD={{X {_f(1000 * t[0, 3], 3)},Y {_f(1000 * t[1, 3], 3)},Z {_f(1000 * t[2, 3], 3)},"
            f"A {_f(a)},B {_f(b)},C {_f(c)}}}"]
     for n, step in steps_with_index(reduction):
-        if isinstance(step, Move):
+        if isinstance(step, Move) and step.linear:
+            pos, rot = target_mm(step)
+            ea, eb, ec = euler_zyx_deg(rot)
+            dat.append(f"  DECL FRAME XP{n}={{X {_f(pos[0], 3)},Y {_f(pos[1], 3)},Z {_f(pos[2], 3)},"
+                       f"A {_f(ea)},B {_f(eb)},C {_f(ec)}}}")
+            v = speed_mm_s(step) / 1000.0
+            src += [f"  ; {describe(step)}", f"  $VEL.CP={v:.4f}", f"  LIN XP{n}" + ("" if step.stop else " C_DIS")]
+        elif isinstance(step, Move):
             deg = controller_degrees(cell, step.q)
             axes = ",".join(f"A{i + 1} {_f(v)}" for i, v in enumerate(deg))
             ext = ",".join(f"E{i} 0.0" for i in range(1, 7))

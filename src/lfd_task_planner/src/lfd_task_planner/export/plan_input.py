@@ -15,6 +15,8 @@ from . import config as export_config
 
 GRIPPER_STAGES = ("open", "close", "release")
 STRAIGHT_STAGES = ("approach", "lift", "place", "retreat")
+# the held object follows a Cartesian path at a path speed: exported as linear moves
+PATH_STAGES = ("trajectory", "articulate", "insert")
 
 
 class ExportError(ValueError):
@@ -153,6 +155,7 @@ class ExportCell:
     extra: dict = field(default_factory=dict)
     convention: joint_convention.JointConvention = None   # controller axes from URDF joints (controller.yaml)
     tip: str = ""                     # the arm's tip link (the SRDF's manipulator chain)
+    arm: object = None                # ArmKinematics of the chain (IK of the linear moves)
 
     def __post_init__(self):
         if self.convention is None:
@@ -174,6 +177,28 @@ class ExportCell:
         if self.config.flange_link:
             return self.config.flange_link
         return "tool0" if "tool0" in self.model.links or not self.tip else self.tip
+
+    @property
+    def base_link(self):
+        """The controller's base frame, in which Cartesian targets are given: export.yaml's
+        base_link, else `base` (ROS-Industrial's link for the controller's base frame) when
+        the cell has it, else the arm's chain base."""
+        if self.config.base_link:
+            return self.config.base_link
+        if "base" in self.model.links:
+            return "base"
+        return self.arm.base if self.arm is not None else self.model.root
+
+    def tcp_in_base(self, t_root_tcp):
+        """TCP poses (..., 4, 4) in the model's root frame -> in the controller's base frame."""
+        base = self.base_link
+        if base not in self.model.links:
+            raise ExportError(f"{self.config.source}: base_link '{base}' is not a link of the cell")
+        t = self.model.link_transforms({})
+        if self.model.rigidly_attached(base)[0] != self.model.root:
+            raise ExportError(f"{self.config.source}: base_link '{base}' moves with the arm; the controller's base "
+                              f"frame is fixed to the robot's foot")
+        return invert(t[base]) @ t_root_tcp
 
     @property
     def flange_to_tcp(self):
@@ -234,7 +259,7 @@ def cell_from_planner(planner, name, config=None, disabled_pairs=None, conventio
     return ExportCell(name, model, {frozenset((p.link1, p.link2)) if hasattr(p, "link1") else frozenset(p) for p in disabled_pairs}, list(planner.arm_joints),
                       list(planner.finger_joints), planner.tcp, planner.attach_link, list(planner.gripper_links),
                       limits, config, planner.cfg.support_distance, convention=_convention(convention, name),
-                      tip=getattr(planner.arm, "tip", ""))
+                      tip=getattr(planner.arm, "tip", ""), arm=getattr(planner, "arm", None))
 
 
 def cell_dir(cell):

@@ -3,11 +3,18 @@ controller counts them, i.e. after the cell's joint convention; external axes un
 MoveAbsJ with the planned time of each move (\\T), `fine` where the arm must stop (start,
 every gripper action, the end, and corners that are not free) and the configured zone
 elsewhere, the gripper as SetDO on the configured signals followed by WaitTime \\InPos (the
-settle time), and a PERS tooldata of the cell's TCP in tool0."""
+settle time), and a PERS tooldata of the cell's TCP in tool0.
+
+Linear moves (the path stages): MoveL to a CONST robtarget (the TCP in wobj0, the robot's base
+frame, in mm with a unit quaternion; confdata [cf1, cf4, cf6, cfx] of the planned
+configuration: the quadrants of axes 1, 4 and 6 and cfx by ABB's table, from the wrist
+centre in front of / behind axis 1 and the lower arm and the sign of axis 5) with ConfL \\On
+(the controller keeps that configuration, or stops), at a CONST speeddata of the path speed
+(v_tcp in mm/s), `fine` where the plan stops and rapid.path_zone (z1) elsewhere."""
 import math
 
-from .common import (controller_degrees, describe, header_lines, outputs_for, program_name, quaternion_wxyz,
-                     steps_with_index)
+from .common import (controller_degrees, describe, frame_line, header_lines, outputs_for, posture, program_name,
+                     quaternion_wxyz, speed_mm_s, steps_with_index, target_mm)
 from .waypoints import Move
 
 EXTENSION = ".mod"
@@ -46,9 +53,22 @@ def write(reduction, cell, name=None, source="the plan"):
     lines.append(f"    PERS tooldata {tool} := [TRUE,[[{_num(1000 * t[0, 3], 3)},{_num(1000 * t[1, 3], 3)},"
                  f"{_num(1000 * t[2, 3], 3)}],[{','.join(_num(x, 6) for x in q)}]],"
                  f"[{_num(cfg.tool_mass_kg, 3)},[{','.join(_num(c, 3) for c in cog)}],[1,0,0,0],0,0,0]];")
-    body, names = [], []
+    body, names, speeds = [], [], {}
+    path_zone = rc.get("path_zone", "z1")
+    if reduction.stats.linear_moves:
+        lines.append(f"    ! {frame_line(cell)}")
+        lines.append("    ! Robtargets: [mm], [q1..q4], confdata [cf1,cf4,cf6,cfx] of the planned configuration, "
+                     "kept by ConfL \\On.")
+        body.append("        ConfL \\On;")
     for n, step in steps_with_index(reduction):
-        if isinstance(step, Move):
+        if isinstance(step, Move) and step.linear:
+            target = f"p{n:03d}"
+            names.append((target, step))
+            v = speed_mm_s(step)
+            speed = speeds.setdefault(v, "vLin" + _num(v, 1).replace(".", "_"))
+            body.append(f"        ! {describe(step)}, linear at {_num(v, 1)} mm/s")
+            body.append(f"        MoveL {target}, {speed}, {'fine' if step.stop else path_zone}, {tool}\\WObj:=wobj0;")
+        elif isinstance(step, Move):
             target = f"jt{n:03d}"
             names.append((target, step))
             body.append(f"        ! {describe(step)}")
@@ -62,7 +82,12 @@ def write(reduction, cell, name=None, source="the plan"):
             for out, state in outputs_for(step.action, cfg):
                 body.append(f"        SetDO {signals[out]}, {1 if state else 0};")
             body.append(f"        WaitTime \\InPos, {cfg.gripper.settle_s:.2f};")
+    for v, speed in speeds.items():
+        lines.append(f"    CONST speeddata {speed} := [{_num(v, 1)},500,5000,1000];")
     for target, step in names:
+        if step.linear:
+            lines.append(f"    CONST robtarget {target} := {robtarget(cell, step)};")
+            continue
         deg = controller_degrees(cell, step.q)
         lines.append(f"    CONST jointtarget {target} := [[{','.join(_num(x) for x in deg)}],"
                      f"[9E9,9E9,9E9,9E9,9E9,9E9]];")
@@ -72,6 +97,22 @@ def write(reduction, cell, name=None, source="the plan"):
     lines.append("    ENDPROC")
     lines.append("ENDMODULE")
     return {EXTENSION: "\n".join(lines) + "\n"}
+
+
+def confdata(cell, q):
+    """[cf1, cf4, cf6, cfx] of URDF arm joint values q."""
+    pose = posture(cell, q)
+    cf = [int(math.floor(pose.degrees[i] / 90.0)) for i in (0, 3, 5)]
+    cfx = (0 if pose.front else 4) + (0 if pose.above else 2) + (0 if pose.wrist_positive else 1)
+    return cf + [cfx]
+
+
+def robtarget(cell, step):
+    """The robtarget aggregate of a linear move."""
+    pos, rot = target_mm(step)
+    q = quaternion_wxyz(rot)
+    return (f"[[{','.join(_num(x, 3) for x in pos)}],[{','.join(_num(x, 9) for x in q)}],"
+            f"[{','.join(str(c) for c in confdata(cell, step.q))}],[9E9,9E9,9E9,9E9,9E9,9E9]]")
 
 
 def joint_resolution_rad():

@@ -27,6 +27,10 @@ configuration of the corner lies in v + a (m1 - v) + b (m2 - v), a, b in [0, 1],
 midpoints of the two moves; that region is checked on a grid as fine as the lines. Where it
 is not free, the via becomes a stop. The reduced path (with its gripper actions) is finally
 replayed by the planner's own verification (task.verify); any problem refuses the export.
+
+The path stages (trajectory, articulate, insert: the held object follows a Cartesian path at a
+path speed) become linear moves instead, reduced on the TCP path (linear.py); the arm stops
+where such a stage begins and ends, and where the plan comes to rest in it.
 """
 import math
 import time
@@ -38,12 +42,14 @@ from ..collision.planning_world import PlanningWorld
 from ..task.trajectory import Segment, Trajectory
 from ..task.verify import CONTACT_STAGES, link_radii, verify
 from ..transforms import invert
-from .plan_input import GRIPPER_STAGES, STRAIGHT_STAGES, ExportError, stage_kind
+from .plan_input import GRIPPER_STAGES, PATH_STAGES, STRAIGHT_STAGES, ExportError, stage_kind
 
 
 @dataclass
 class Move:
-    """A joint move to planned point `point` (arm joints `q`, rad)."""
+    """A joint move to planned point `point` (arm joints `q`, rad); with `linear`, a linear
+    move of the TCP to `pose` (the TCP in the controller's base frame, 4x4, m) at
+    `tcp_speed` (m/s), ending in configuration `q`."""
     point: int
     q: np.ndarray
     stop: bool
@@ -56,6 +62,9 @@ class Move:
     first: bool = False        # to the start configuration, from wherever the robot stands
     allowed: frozenset = field(default=frozenset(), repr=False)
     required: float = field(default=0.0, repr=False)
+    linear: bool = False
+    pose: np.ndarray = field(default=None, repr=False)
+    tcp_speed: float = 0.0
 
 
 @dataclass
@@ -84,6 +93,9 @@ class ReductionStats:
     checked_configurations: int = 0
     check_seconds: float = 0.0
     verified: bool = False
+    linear_moves: int = 0                 # of the moves, the linear ones (path stages)
+    max_path_deviation_m: float = 0.0     # TCP, the linear moves' lines against the planned TCP path
+    max_path_deviation_rad: float = 0.0   # tool orientation, same
 
 
 @dataclass
@@ -205,6 +217,16 @@ class _Scene:
         return lower, pair
 
 
+MIN_LINEAR_PATH_M = 0.002      # a path stage whose TCP moves less (turning about the TCP) keeps joint moves
+MIN_TCP_SPEED = 0.001          # m/s, the slowest linear move written
+
+
+@dataclass
+class _At:
+    """A planned point as the start of a move (for a corner at the first via of a stage)."""
+    point: int
+
+
 def _city_block(free):
     """City-block distance (in grid steps) of every cell to the nearest True cell."""
     big = free.size + 1
@@ -288,6 +310,7 @@ class Reducer:
         self.stats = ReductionStats(planned_points=len(self.t), clearance_cap_m=cfg.clearance_m)
         self.dplan = np.full(len(self.t), np.nan)
         self._dense = []                     # (configs, stage segment info) of the checked path
+        self._path_stages = None             # linear.PathStages, made at the first path stage
 
     # geometry helpers -----------------------------------------------------------------
     def _steps(self, dq):
@@ -354,7 +377,8 @@ class Reducer:
     def _chord(self, a, b, kind, allowed):
         """(None, info) if the line a -> b may replace the plan, else (why, split point)."""
         line, step = self._line(self.q[a], self.q[b])
-        tol = self.cfg.straight_tolerance_m if kind in STRAIGHT_STAGES else self.cfg.free_tolerance_m
+        tol = self.cfg.straight_tolerance_m if kind in STRAIGHT_STAGES else \
+            self.cfg.path_tolerance_m if kind in PATH_STAGES else self.cfg.free_tolerance_m
         dev_m, dev_rad, split = self._deviation(a, b, line)
         if dev_m > tol:
             return f"deviates {dev_m * 1000:.1f} mm (tolerance {tol * 1000:.1f} mm)", split, None
@@ -404,6 +428,13 @@ class Reducer:
                 obj = nxt.object_id
                 if obj in self.scene.held:
                     allowed |= self.scene.place_support(obj, self.t_attach[nxt.last_point])
+        elif kind in PATH_STAGES:
+            # the held object may touch what it moves along (the planner's verification)
+            points = sorted(set(range(seg.first_point - 1, seg.last_point + 1, 3)) | {seg.last_point})
+            for obj, (_, to_obj) in self.scene.held.items():
+                for i in points:
+                    allowed |= {(obj, o) for o in self.scene.exact.objects_near(obj, self.t_attach[i] @ to_obj,
+                                                                                self.cell.support_distance)}
         if kind in CONTACT_STAGES:
             allowed |= {(o, l) for o in self.objects for l in self.cell.gripper_links}
         return frozenset(allowed)
@@ -489,6 +520,12 @@ class Reducer:
                 continue
             allowed = self._allowed(kind, seg)
             self._begin_stage(a, b, allowed)
+            if kind in PATH_STAGES and self._paths().path_length(a, b) >= MIN_LINEAR_PATH_M:
+                self._corners(stretch)
+                stretch[-1].stop = True
+                moves, count = self._linear_stage(seg, a, b, allowed, steps, dense_q, dense_t, dense_segs, count)
+                stretch = [moves[-1]]
+                continue
             prev = a
             for point, (line, dev_m, dev_rad, clearance, required) in self._reduce_stage(a, b, kind, allowed):
                 dt = float(self.t[point] - self.t[prev])
@@ -531,6 +568,61 @@ class Reducer:
         self._verify(dense, events)
         stats.check_seconds = time.perf_counter() - t0
         return Reduction(list(self.cell.arm_joints), steps, stats, dense)
+
+    def _paths(self):
+        if self._path_stages is None:
+            from .linear import PathStages
+            self._path_stages = PathStages(self)
+        return self._path_stages
+
+    def _linear_stage(self, seg, a, b, allowed, steps, dense_q, dense_t, dense_segs, count):
+        """The linear moves of path stage a..b (appended to steps and the checked path);
+        returns them and the new point count of the checked path."""
+        from .linear import CORNER
+        paths, stats = self._paths(), self.stats
+        reduced, rests = paths.reduce(a, b, allowed, seg.stage)
+        moves, prev = [], a
+        to_ctrl = self.cell.convention.to_controller
+        for point, (line, dev_m, dev_rad, clearance, required) in reduced:
+            dt = float(self.t[point] - self.t[prev])
+            dq = np.abs(to_ctrl(self.q[point][self.arm]) - to_ctrl(self.q[prev][self.arm]))
+            speed = float(np.max(dq / (dt * self.cell.velocity_limits)))
+            stop = point in rests or point == b or paths.turn_at(point, a, b) > CORNER
+            mv = Move(point, self.q[point][self.arm].copy(), stop, dt, speed, seg.stage,
+                      seg.keyframe_index, seg.keyframe_type, seg.object_id, allowed=allowed, required=required,
+                      linear=True, pose=self.cell.tcp_in_base(paths.t_tcp[point]),
+                      tcp_speed=max(MIN_TCP_SPEED, paths.cruise(prev, point)))
+            steps.append(mv)
+            moves.append(mv)
+            stats.linear_moves += 1
+            stats.max_path_deviation_m = max(stats.max_path_deviation_m, dev_m)
+            stats.max_path_deviation_rad = max(stats.max_path_deviation_rad, dev_rad)
+            stats.clearance_m = min(stats.clearance_m, clearance)
+            ts = self.t[prev] + (self.t[point] - self.t[prev]) * np.linspace(0, 1, len(line))
+            dense_q.append(line[1:])
+            dense_t.append(ts[1:])
+            dense_segs.append(Segment(seg.keyframe_index, seg.keyframe_type, seg.object_id, seg.stage,
+                                      count, count + len(line) - 2))
+            count += len(line) - 1
+            prev = point
+        # blend the vias where the plan keeps moving, if the corner region is free
+        chain = [None] + moves
+        for i in range(1, len(chain) - 1):
+            via = chain[i]
+            if via.stop:
+                continue
+            if not self.cfg.blend:
+                via.stop = True
+                continue
+            before = chain[i - 1] if chain[i - 1] is not None else _At(a)
+            ok, dev, clearance = paths.corner(before, via, chain[i + 1])
+            if ok:
+                stats.max_corner_deviation_m = max(stats.max_corner_deviation_m, dev)
+                stats.clearance_m = min(stats.clearance_m, clearance)
+            else:
+                via.stop = True
+                stats.corners_stopped += 1
+        return moves, count
 
     def _corners(self, stretch):
         """Blend the interior vias of a stretch (between two stops) whose corner is free."""
