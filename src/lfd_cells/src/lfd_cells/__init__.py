@@ -1,0 +1,1 @@
+"""The cell manager: robot cells added on request and started in their own namespace."""
