@@ -57,6 +57,7 @@ add_service_files(
   ApplyPlanningScene.srv
   CmdJointTrajectory.srv
   DeleteTask.srv
+  DescribeObject.srv
   FinishRecording.srv
   GetActionServers.srv
   GetParam.srv
@@ -75,6 +76,7 @@ add_service_files(
   PlanStoredTask.srv
   Publishers.srv
   RecordEvent.srv
+  RecordPath.srv
   SaveTask.srv
   SceneFile.srv
   SearchParam.srv

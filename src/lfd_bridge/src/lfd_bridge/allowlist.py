@@ -36,8 +36,8 @@ PLAN_ACTION_REQUESTS = ("plan_task/goal", "plan_task/cancel")
 SCENE_SERVICES = ("apply_planning_scene", "get_planning_scene")
 PLANNING_SERVICES = ("compute_ik", "compute_fk", "compute_motion_plan_from_task")
 ROBOT_INFO_SERVICES = ("get_robot_info",)
-RECORDING_SERVICES = ("start_recording", "record_event", "finish_recording", "list_tasks",
-                      "get_task", "save_task", "plan_stored_task")
+RECORDING_SERVICES = ("start_recording", "record_event", "record_path", "describe_object", "finish_recording",
+                      "list_tasks", "get_task", "save_task", "plan_stored_task")
 LIBRARY_ADMIN_SERVICES = ("delete_task",)
 STOP_SERVICE = "stop_motion"
 MOTION_SERVICES = ("joint_path_command", "robot_enable", "robot_disable")

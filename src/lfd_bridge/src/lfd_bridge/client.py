@@ -348,6 +348,20 @@ class RecorderClient:
         from lfd_msgs.srv import RecordEventRequest
         return self._event(RecordEventRequest.RELEASE, object_id, pose, unity_frame)
 
+    def path(self, object_id, poses, times=(), speed=0.0, tolerance=(0.0, 0.0), unity_frame=False):
+        """Poses [(position, orientation)] of the held object while it moves (record_path)."""
+        return self._call("record_path", "lfd_msgs/RecordPath", recording_id=self.recording_id,
+                          object_id=object_id, poses=[pose_msg(*p) for p in poses], times=list(times),
+                          speed=speed, position_tolerance=tolerance[0], rotation_tolerance=tolerance[1],
+                          unity_frame=unity_frame)
+
+    def describe(self, object_id, name="", type="", color="", rule="", from_scene=False, robot="",
+                 unity_frame=False):
+        """Name an object by a rule (describe_object); `rule` a YAML / JSON text of more keys."""
+        return self._call("describe_object", "lfd_msgs/DescribeObject", recording_id=self.recording_id,
+                          object_id=object_id, name=name, type=type, color=color, rule=rule,
+                          from_scene=from_scene, robot=robot, unity_frame=unity_frame)
+
     def complete(self):
         return self._call("finish_recording", "lfd_msgs/FinishRecording", recording_id=self.recording_id)
 

@@ -2,7 +2,11 @@
 recorder.py and task_library.py; this module only translates messages.
 
 Services (in the bridge node's namespace): start_recording, record_event,
-finish_recording, list_tasks, get_task, save_task, delete_task, plan_stored_task.
+finish_recording, list_tasks, get_task, save_task, delete_task, plan_stored_task, and for
+MTDF version 2 recordings record_path (lfd_msgs/RecordPath: the poses of the held object
+while it moves) and describe_object (lfd_msgs/DescribeObject: an object named by a rule;
+with from_scene its type and colour are read from the planning scene). record_event's
+type is unchanged (its md5sum too): paths and rules are services of their own.
 Refusals answer success false with a message that says why; nothing raises to the caller.
 
 get_task with the name `recording/<recording_id>` (no task name has a "/") answers what
@@ -22,10 +26,12 @@ import threading
 
 import rospy
 from lfd_msgs.msg import MoveItErrorCodes
-from lfd_msgs.srv import (DeleteTask, DeleteTaskResponse, FinishRecording, FinishRecordingResponse, GetTask,
-                          GetTaskResponse, ListTasks, ListTasksResponse, PlanStoredTask, PlanStoredTaskResponse,
-                          RecordEvent, RecordEventResponse, SaveTask, SaveTaskResponse, StartRecording,
-                          StartRecordingResponse, TaskPlanning, TaskPlanningRequest, TaskPlanningResponse)
+from lfd_msgs.srv import (DeleteTask, DeleteTaskResponse, DescribeObject, DescribeObjectResponse, FinishRecording,
+                          FinishRecordingResponse, GetPlanningScene, GetPlanningSceneRequest,
+                          GetPlanningSceneResponse, GetTask, GetTaskResponse, ListTasks, ListTasksResponse,
+                          PlanStoredTask, PlanStoredTaskResponse, RecordEvent, RecordEventResponse, RecordPath,
+                          RecordPathResponse, SaveTask, SaveTaskResponse, StartRecording, StartRecordingResponse,
+                          TaskPlanning, TaskPlanningRequest, TaskPlanningResponse)
 
 from lfd_task_planner import mtdf
 
@@ -35,6 +41,10 @@ from .task_library import LibraryError
 from .tcpros import ServiceCallError
 
 PLANNER_SERVICE = "compute_motion_plan_from_task"
+SCENE_SERVICE = "get_planning_scene"
+SCENE_TIMEOUT = 10.0                # s: describe_object's from_scene
+# PlanningSceneComponents: the objects' names, geometry (with their types) and colours
+SCENE_COMPONENTS = 4 | 8 | 512
 RECORDING_PREFIX = "recording/"
 CHECK_PLANNING_TIME = 5.0           # s of planning budget per place check
 CHECK_CACHE = 256                   # verdicts kept (by the task text up to the place)
@@ -58,6 +68,8 @@ class RecordingServices:
         self.services = [
             rospy.Service("start_recording", StartRecording, self.start_recording),
             rospy.Service("record_event", RecordEvent, self.record_event),
+            rospy.Service("record_path", RecordPath, self.record_path),
+            rospy.Service("describe_object", DescribeObject, self.describe_object),
             rospy.Service("finish_recording", FinishRecording, self.finish_recording),
             rospy.Service("list_tasks", ListTasks, self.list_tasks),
             rospy.Service("get_task", GetTask, self.get_task),
@@ -91,6 +103,82 @@ class RecordingServices:
             return RecordEventResponse(False, str(exc), -1, self._count(req.recording_id))
         rospy.loginfo("recording: %s", message)
         return RecordEventResponse(True, message, index, count)
+
+    def record_path(self, req):
+        poses = [_pose(p) for p in req.poses]
+        try:
+            index, count, received, kept, message = self.manager.path(
+                req.recording_id, req.object_id, poses, list(req.times), req.speed,
+                (req.position_tolerance, req.rotation_tolerance), req.unity_frame)
+        except RecorderError as exc:
+            rospy.logwarn("record_path refused: %s", exc)
+            return RecordPathResponse(False, str(exc), -1, self._count(req.recording_id), 0, 0)
+        rospy.loginfo("recording: %s", message)
+        return RecordPathResponse(True, message, index, count, received, kept)
+
+    def describe_object(self, req):
+        try:
+            rule = self._rule_of(req)
+            name, written, message = self.manager.describe(req.recording_id, req.object_id, rule, req.name or None,
+                                                           req.unity_frame)
+        except RecorderError as exc:
+            rospy.logwarn("describe_object refused: %s", exc)
+            return DescribeObjectResponse(False, str(exc), "", "")
+        rospy.loginfo("recording: %s", message)
+        return DescribeObjectResponse(True, message, name, json.dumps(written) if written else "")
+
+    def _rule_of(self, req):
+        """The rule mapping of a DescribeObject request (type and colour, the rule text, and
+        with from_scene what the planning scene says of the object)."""
+        rule = {}
+        if req.rule.strip():
+            import yaml
+            try:
+                rule = yaml.safe_load(req.rule)
+            except yaml.YAMLError as exc:
+                raise RecorderError(f"rule: not a YAML or JSON mapping ({str(exc).splitlines()[0]})") from None
+            if not isinstance(rule, dict):
+                raise RecorderError(f"rule: must be a mapping of rule keys, got {req.rule.strip()[:60]!r}")
+        for key in ("type", "color"):
+            value = getattr(req, key).strip()
+            if value:
+                if key in rule and rule[key] != value:
+                    raise RecorderError(f"{key} '{value}' and the rule's {key} {rule[key]!r} differ")
+                rule[key] = value
+        if req.from_scene:
+            found = self._scene_properties(req.object_id.strip(), req.robot)
+            for key, value in found.items():
+                rule.setdefault(key, value)
+        return rule
+
+    def _scene_properties(self, object_id, robot):
+        """{type, color} (those it has) of an object of the planning scene."""
+        from lfd_task_planner.task.scene_messages import color_names
+        robot = robot.strip().strip("/")
+        service = f"/{robot}/{SCENE_SERVICE}" if robot else rospy.resolve_name(SCENE_SERVICE)
+        req = GetPlanningSceneRequest()
+        req.components.components = SCENE_COMPONENTS
+        buff = io.BytesIO()
+        req.serialize(buff)
+        try:
+            body = self.caller.call(service, GetPlanningScene._md5sum, buff.getvalue(), SCENE_TIMEOUT)
+            scene = GetPlanningSceneResponse().deserialize(bytes(body)).scene
+        except ServiceCallError as exc:
+            raise RecorderError(f"from_scene: the planning scene {service}: {exc}") from None
+        objects = {co.id: co for co in scene.world.collision_objects}
+        if object_id not in objects:
+            raise RecorderError(f"from_scene: '{object_id}' is not an object of the planning scene {service} "
+                                f"({', '.join(sorted(objects)) or 'it has none'})")
+        found = {}
+        if objects[object_id].type.key:
+            found["type"] = objects[object_id].type.key
+        color = color_names(scene).get(object_id, "")
+        if color:
+            found["color"] = color
+        if not found:
+            raise RecorderError(f"from_scene: '{object_id}' has neither a type nor a colour in the planning scene "
+                                f"{service}; give the rule")
+        return found
 
     def _count(self, recording_id):
         active = self.manager.active()
@@ -151,10 +239,12 @@ class RecordingServices:
         if view["frame"] != "ros":
             return {"keyframe": k, "state": release_check.UNCHECKED, "detail": "",
                     "text": "not checked: recorded in Unity's frame, not the robot's"}
-        from .recorder import Keyframe, Recording
+        from .recorder import Recording
         rec = Recording(view["task_name"])
-        rec.keyframes = [Keyframe(t, o, p) for t, o, p in view["keyframes"][:k + 1]]
+        rec.keyframes = [kf.copy() for kf in view["recorded"][:k + 1]]     # with their paths; objects by id
         rec.objects = list(dict.fromkeys(o for _, o, _ in view["keyframes"][:k + 1]))
+        pick = max(j for j in range(k) if view["keyframes"][j][0] == "pick")
+        paths = tuple(j for j in range(pick + 1, k) if view["keyframes"][j][0] == "trajectory")
         try:
             text = rec.mtdf_text().split("\n", 1)[1]          # without the time-stamped comment
         except RecorderError as exc:
@@ -168,7 +258,7 @@ class RecordingServices:
             code, message, failed = self._plan_text(text, origin)
             world = origin * place
             result = release_check.verdict(k, obj, code, message, failed, world.position,
-                                           self._reach_gauge())
+                                           self._reach_gauge(), pick=pick, paths=paths)
             if result["state"] != release_check.UNCHECKED or code == MoveItErrorCodes.SUCCESS:
                 self._checks[key] = result
                 while len(self._checks) > CHECK_CACHE:

@@ -73,12 +73,15 @@ class ReachGauge:
 
 
 _PENETRATION = re.compile(r"puts '([^']+)' ([0-9.]+) mm into '([^']+)'")
-_KEYFRAME = re.compile(r"^keyframe (\d+) \((pick|place) '([^']+)'\): ")
+_KEYFRAME = re.compile(r"^keyframe (\d+) \((pick|place|trajectory) '([^']+)'\): ")
 
 
-def verdict(keyframe, obj, code, message, failed_keyframe, place_position=None, gauge=None):
-    """The verdict of the place at `keyframe` (its pick is keyframe - 1) from the planner's
-    answer to the recording up to that keyframe."""
+def verdict(keyframe, obj, code, message, failed_keyframe, place_position=None, gauge=None, pick=None,
+            paths=()):
+    """The verdict of the place at `keyframe` from the planner's answer to the recording up
+    to that keyframe; its pick is keyframe `pick` (default keyframe - 1), `paths` the
+    indices of the trajectory keyframes between them (the object carried along a path)."""
+    pick = keyframe - 1 if pick is None else pick
     out = {"keyframe": keyframe, "detail": message or ""}
     if code == SUCCESS:
         return {**out, "state": OK, "text": "the robot can pick it up and put it here"}
@@ -87,14 +90,27 @@ def verdict(keyframe, obj, code, message, failed_keyframe, place_position=None, 
             "the robot is moving" if code == START_STATE_INVALID and "moving" in (message or "") else \
             "the robot's state is not known" if code == START_STATE_INVALID else "the planner gave no keyframe"
         return {**out, "state": UNCHECKED, "text": f"not checked: {why}"}
-    if failed_keyframe < keyframe - 1:
+    if failed_keyframe < pick:
         return {**out, "state": UNCHECKED,
                 "text": f"not checked: keyframe {failed_keyframe} before it cannot be done"}
     if code == TIMED_OUT:
         return {**out, "state": UNCHECKED, "text": "not checked: the check ran out of time"}
-    at_pick = failed_keyframe == keyframe - 1
     why = _KEYFRAME.sub("", message or "")
+    if failed_keyframe in paths:
+        return {**out, "state": PROBLEM, "text": plain_path(why)}
+    at_pick = failed_keyframe == pick
     return {**out, "state": PROBLEM, "text": plain(why, obj, at_pick, place_position, gauge)}
+
+
+def plain_path(why):
+    """The planner's reason for a path it cannot follow, in plain words."""
+    if "is not reachable" in why or "rad/s" in why:
+        return "the robot cannot move the box along this path that fast (see the detail)"
+    if "out of reach" in why or "no IK" in why or "no collision-free IK" in why:
+        return "the robot cannot reach every point of this path"
+    if "collides" in why or "collision" in why:
+        return "the robot would hit something along this path"
+    return "the robot cannot follow this path (see the detail)"
 
 
 def plain(why, obj, at_pick=False, place_position=None, gauge=None):

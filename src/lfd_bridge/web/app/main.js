@@ -16,13 +16,18 @@ const GRAB = 1, RELEASE = 2;
 const LIFT = 0.03;                 // m a carried object floats above its support
 const WHEEL_DEG = 0.05;            // degrees of turn per wheel delta unit (a notch of 100: 5 deg)
 const MOVABLE_MAX = 0.4;           // m: objects larger than this (tables, walls) stay put
+const PATH_CHUNK = 20;             // path poses sent in one record_path call while dragging
+const PATH_RESEND = 500;           // ... and when a recording is made again (undo, after Plan)
+const PATH_STEP = 1e-5;            // m: a pointer move shorter than this (and no turn) adds no path pose
 
 const S = {
   config: null, ros: null, robot: null, ghost: null,
   objects: new Map(),              // id -> object record
   held: null,                      // id of the object the recording holds
   drag: null,                      // the pointer or controller carrying it
-  events: [],                      // the demonstration: {kind, object, pose, before}
+  events: [],                      // the demonstration: {kind, object, pose, before}; a path: {kind: 'path',
+                                   // object, poses, times, before, line}
+  pathMode: false,                 // path mode: a drag records the held box's path (a trajectory keyframe)
   recording: { id: '', open: false, live: '', chain: Promise.resolve() },   // live: started, not ended
   checks: new Map(),               // keyframe index -> verdict of its place (the recording service's check)
   keyframes: [],
@@ -329,9 +334,23 @@ async function openRecording() {
   }
 }
 
-function recordEvent(e) {
-  return S.ros.callService('record_event', { recording_id: S.recording.id, event: e.kind === 'grab' ? GRAB : RELEASE,
-                                              object_id: e.object, pose: poseMsg(e.pose), unity_frame: false });
+function recordPath(object, poses, times) {
+  return S.ros.callService('record_path', { recording_id: S.recording.id, object_id: object,
+                                            poses: poses.map(poseMsg), times, speed: 0, position_tolerance: 0,
+                                            rotation_tolerance: 0, unity_frame: false });
+}
+
+async function recordEvent(e) {
+  if (e.kind !== 'path') {
+    return S.ros.callService('record_event', { recording_id: S.recording.id, event: e.kind === 'grab' ? GRAB : RELEASE,
+                                                object_id: e.object, pose: poseMsg(e.pose), unity_frame: false });
+  }
+  let res = null;
+  for (let i = 0; i < e.poses.length; i += PATH_RESEND) {
+    res = await recordPath(e.object, e.poses.slice(i, i + PATH_RESEND), e.times.slice(i, i + PATH_RESEND));
+    if (!res.success) break;
+  }
+  return res;
 }
 
 function taskName() { return ($('task-name').value || S.config.task_name).trim(); }
@@ -363,6 +382,9 @@ function release(id, t0) {
   S.held = null;
   highlight();
   return queue(async () => {
+    // carried along a path (its last part recorded just before): an undone place leaves it at the path's end
+    const last = S.events[S.events.length - 1];
+    if (last && last.kind === 'path' && last.object === id) e.before = clonePose(last.poses[last.poses.length - 1]);
     const sent = performance.now();
     const res = await recordEvent(e);
     e.timing = { sent: sent - t0, answered: performance.now() - t0 };
@@ -377,7 +399,104 @@ function release(id, t0) {
   });
 }
 
+// -- path mode: the held box's path while it is dragged, sent in chunks, drawn as a line ----------
+function pathLine(e) {
+  if (!e.line) {
+    e.line = new THREE.Line(new THREE.BufferGeometry(), new THREE.LineBasicMaterial({ color: 0xc2185b }));
+    e.line.name = `path:${e.object}`;
+    e.line.renderOrder = 1;
+    world.add(e.line);
+  }
+  const pts = e.poses.concat(e.pending ? e.pending.poses : []).map((p) => p.p);
+  e.line.geometry.dispose();
+  e.line.geometry = new THREE.BufferGeometry().setFromPoints(pts);
+  S.dirty = true;
+}
+
+function dropPathLine(e) {
+  if (!e || !e.line) return;
+  world.remove(e.line);
+  e.line.geometry.dispose();
+  e.line = null;
+  S.dirty = true;
+}
+
+function pathText(e, res) {
+  const pts = e.poses.map((p) => p.p);
+  let length = 0;
+  for (let i = 1; i < pts.length; i++) length += pts[i].distanceTo(pts[i - 1]);
+  const kept = res ? `, ${res.kept_poses} kept` : '';
+  return `${e.poses.length} poses${kept}, ${(length * 1000).toFixed(0)} mm, ${(e.times[e.times.length - 1] - e.times[0]).toFixed(2)} s`;
+}
+
+// a drag in path mode: the box's pose now, if it moved or turned since the last one
+function samplePath() {
+  const d = S.drag;
+  if (!d || !d.path) return;
+  const o = S.objects.get(d.id);
+  const pose = clonePose(displayedPose(o));
+  const all = d.path.e.poses.concat(d.path.e.pending.poses);
+  const prev = all[all.length - 1];
+  if (prev && prev.p.distanceTo(pose.p) < PATH_STEP && Math.abs(prev.q.dot(pose.q)) > 1 - 1e-12) return;
+  const times = d.path.e.times.concat(d.path.e.pending.times);
+  let t = performance.now() / 1000;
+  if (times.length && t <= times[times.length - 1] + 1e-5) t = times[times.length - 1] + 1e-3;   // strictly later
+  d.path.e.pending.poses.push(pose);
+  d.path.e.pending.times.push(t);
+  pathLine(d.path.e);
+  if (d.path.e.pending.poses.length >= PATH_CHUNK) flushPath(d.path.e);
+}
+
+// send the poses not sent yet (a path's first call carries at least 2)
+function flushPath(e, last = false) {
+  const chunk = e.pending;
+  if (!chunk.poses.length || (!e.sent && e.poses.length + chunk.poses.length < 2)) {
+    if (last && !S.events.includes(e)) dropPathLine(e);       // a click, not a drag: no path
+    return Promise.resolve();
+  }
+  e.pending = { poses: [], times: [] };
+  e.sent = true;
+  return queue(async () => {
+    const res = await recordPath(e.object, chunk.poses, chunk.times);
+    if (!res.success) throw new Error(res.message);
+    const first = !S.events.includes(e);
+    e.poses.push(...chunk.poses);
+    e.times.push(...chunk.times);
+    if (first) { S.events.push(e); addKeyframe(e, res.keyframe_index); }
+    const li = [...$('keyframes').children].find((x) => Number(x.dataset.index) === res.keyframe_index);
+    if (li) li.querySelector('.kf-pose').textContent = pathText(e, res);
+    const kf = S.keyframes.find((k) => k.index === res.keyframe_index);
+    if (kf) { kf.poses = e.poses.length; kf.kept = res.kept_poses; kf.received = res.path_poses; }
+    pathLine(e);
+  }).catch((err) => {
+    status(`path of ${e.object} refused: ${err.message}`, 'error');
+    if (!S.events.includes(e)) dropPathLine(e);
+  });
+}
+
+function startPath(id) {
+  const last = S.events[S.events.length - 1];
+  // after an undone place the box is still held at its path's end: the path goes on
+  const e = last && last.kind === 'path' && last.object === id ? last
+    : { kind: 'path', object: id, poses: [], times: [], before: clonePose(displayedPose(S.objects.get(id))), line: null };
+  e.pending = { poses: [], times: [] };
+  e.sent = S.events.includes(e);
+  return { e };
+}
+
 function addKeyframe(e, index, t0) {
+  if (e.kind === 'path') {
+    const li = document.createElement('li');
+    li.dataset.index = index;
+    li.innerHTML = '<span class="kf-type path">path</span>' + `<span class="kf-object">${e.object}</span>` +
+      `<span class="kf-pose">${pathText(e)}</span><span class="kf-stage"></span><span class="kf-message"></span>`;
+    $('keyframes').appendChild(li);
+    S.keyframes.push({ index, type: 'trajectory', object: e.object, poses: e.poses.length });
+    $('undo').disabled = false;
+    status(`keyframe ${index}: trajectory ${e.object} (path mode: release to set it down)`);
+    invalidatePlan();
+    return;
+  }
   const li = document.createElement('li');
   li.dataset.index = index;
   const p = e.pose.p;
@@ -493,10 +612,30 @@ async function restore() {
   if (!start || ended) { S.session.clear(); status('the demonstration of this tab was discarded: demonstrate again', 'error'); return; }
   const lastGrab = new Map();
   for (const e of log) {
+    if (e.event === 'path') {                         // chunks of one path: one trajectory keyframe
+      const poses = e.poses.map((v) => fromMsg({ position: { x: v[0], y: v[1], z: v[2] },
+                                                 orientation: { x: v[3], y: v[4], z: v[5], w: v[6] } }));
+      const times = e.times || poses.map(() => 0);
+      const prev = S.events[S.events.length - 1];
+      if (prev && prev.kind === 'path' && prev.object === e.object) {
+        prev.poses.push(...poses); prev.times.push(...times);
+        const li = $('keyframes').lastElementChild;
+        if (li) li.querySelector('.kf-pose').textContent = pathText(prev);
+        pathLine(prev);
+        continue;
+      }
+      const ev = { kind: 'path', object: e.object, poses, times, before: clonePose(lastGrab.get(e.object) || poses[0]), line: null };
+      S.events.push(ev);
+      addKeyframe(ev, S.keyframes.length);
+      pathLine(ev);
+      continue;
+    }
     if (e.event !== 'grab' && e.event !== 'release') continue;
     const pose = fromMsg({ position: { x: e.position[0], y: e.position[1], z: e.position[2] },
                            orientation: { x: e.orientation[0], y: e.orientation[1], z: e.orientation[2], w: e.orientation[3] } });
+    const prior = S.events[S.events.length - 1];
     const ev = { kind: e.event, object: e.object, pose, before: clonePose(e.event === 'grab' ? pose : (lastGrab.get(e.object) || pose)) };
+    if (e.event === 'release' && prior && prior.kind === 'path' && prior.object === e.object) ev.before = clonePose(prior.poses[prior.poses.length - 1]);
     if (e.event === 'grab') lastGrab.set(e.object, pose);
     S.events.push(ev);
     const o = S.objects.get(e.object);
@@ -509,7 +648,8 @@ async function restore() {
   S.recording.open = open;
   S.recording.live = open ? saved.recording_id : '';
   const last = S.events[S.events.length - 1];
-  S.held = last && last.kind === 'grab' ? last.object : null;
+  S.held = last && last.kind !== 'release' ? last.object : null;
+  if (last && last.kind === 'path') { const o = S.objects.get(last.object); if (o) { o.demoPose = clonePose(last.poses[last.poses.length - 1]); placeGroup(o); } }
   highlight();
   if (res.mtdf) { $('mtdf').textContent = res.mtdf; window.lfdTwin.mtdf = res.mtdf; }
   window.lfdTwin.checks = [...S.checks.values()];
@@ -529,14 +669,15 @@ function undo() {
     const o = S.objects.get(e.object);
     o.demoPose = clonePose(e.before);
     placeGroup(o);
-    S.held = e.kind === 'release' ? e.object : null;
+    if (e.kind === 'path') dropPathLine(e);
+    S.held = e.kind === 'grab' ? null : e.object;
     S.checks.delete(S.keyframes.length);
     highlight();
     S.recording.open = false;
     await openRecording();                          // the recording again, without the last event
     checkPlaces();
     $('undo').disabled = S.events.length === 0;
-    status(`undone: ${e.kind === 'grab' ? 'pick' : 'place'} ${e.object}` +
+    status(`undone: ${{ grab: 'pick', release: 'place', path: 'path' }[e.kind]} ${e.object}` +
            (S.held ? ` (still holding ${S.held}: drag it to place it)` : ''));
     invalidatePlan();
   }).catch((err) => status(`undo failed: ${err.message}`, 'error'));
@@ -549,6 +690,7 @@ function resetDemo() {
     S.recording.id = '';
     S.session.clear();
     S.checks.clear();
+    for (const e of S.events) dropPathLine(e);
     S.events = [];
     S.keyframes = [];
     S.held = null;
@@ -649,6 +791,7 @@ canvas.addEventListener('pointerdown', (ev) => {
   S.drag = { id: hit.id, pointerId: ev.pointerId, z: hit.point.z, offset: new THREE.Vector2(pose.p.x - hit.point.x, pose.p.y - hit.point.y) };
   if (S.held !== hit.id) grab(hit.id);
   carryTo(o, pose.p.x, pose.p.y, true);
+  if (S.pathMode) { S.drag.path = startPath(hit.id); samplePath(); }       // the path starts where it is lifted
   ev.preventDefault();
 });
 
@@ -656,12 +799,14 @@ canvas.addEventListener('pointermove', (ev) => {
   if (!S.drag || ev.pointerId !== S.drag.pointerId) return;
   const at = rayToPlane(ev.clientX, ev.clientY, S.drag.z);
   if (at) carryTo(S.objects.get(S.drag.id), at.x + S.drag.offset.x, at.y + S.drag.offset.y, true);
+  samplePath();
 });
 
 function endDrag(ev) {
   if (!S.drag || ev.pointerId !== S.drag.pointerId) return;
   const t0 = performance.now();
   const o = S.objects.get(S.drag.id);
+  if (S.drag.path) { samplePath(); flushPath(S.drag.path.e, true); }      // the path's end, before the place
   const pose = clonePose(displayedPose(o));
   pose.q = settle(pose.q);
   o.demoPose = pose;
@@ -682,6 +827,7 @@ canvas.addEventListener('wheel', (ev) => {
   ev.preventDefault();
   ev.stopImmediatePropagation();
   turn(S.objects.get(S.drag.id), new THREE.Vector3(0, 0, 1), -ev.deltaY * WHEEL_DEG * (ev.shiftKey ? 0.2 : 1));
+  samplePath();
 }, { passive: false, capture: true });
 
 // while a box is held by the pointer every key goes to it (capture phase, before any field)
@@ -695,6 +841,7 @@ window.addEventListener('keydown', (ev) => {
     else if (k === 'r') turn(o, new THREE.Vector3(1, 0, 0), 90);
     else if (k === 'f') turn(o, new THREE.Vector3(0, 1, 0), 90);
     else if (ev.key !== 'Shift') return;
+    samplePath();
     ev.preventDefault();
     ev.stopPropagation();
     return;
@@ -750,6 +897,16 @@ function xrSelectEnd(controller) {
   o.demoPose = pose;
   carryTo(o, pose.p.x, pose.p.y, false);
   release(id, t0);
+}
+
+function setPathMode(on) {
+  S.pathMode = Boolean(on);
+  const b = $('path-mode');
+  b.setAttribute('aria-pressed', String(S.pathMode));
+  b.classList.toggle('on', S.pathMode);
+  b.textContent = S.pathMode ? 'Path mode: on' : 'Path mode: off';
+  status(S.pathMode ? 'path mode: a drag records the box\'s path (a trajectory keyframe), drawn as a line'
+    : 'plain mode: a drag records where the box is picked and placed');
 }
 
 // -- planning, preview, execution ------------------------------------------------------------------
@@ -1172,6 +1329,7 @@ async function main() {
   $('vr-slot').appendChild(VRButton.createButton(renderer));
   $('plan').disabled = !S.config.can_plan;
   $('undo').addEventListener('click', undo);
+  $('path-mode').addEventListener('click', () => setPathMode(!S.pathMode));
   $('reset').addEventListener('click', resetDemo);
   $('plan').addEventListener('click', plan);
   $('execute').addEventListener('click', execute);
@@ -1244,6 +1402,13 @@ window.lfdTwin = {
   get renderMs() { return S.renderMs; },
   renderer: { gpu: GPU, software: SOFTWARE, get pixelRatio() { return renderer.getPixelRatio(); } },
   get held() { return S.held; },
+  get pathMode() { return S.pathMode; },
+  // the recorded paths: object, poses (ROS frame) and the drawn line's points
+  paths() {
+    return S.events.filter((e) => e.kind === 'path').map((e) => ({
+      object: e.object, poses: e.poses.map((p) => [p.p.x, p.p.y, p.p.z]), times: e.times.slice(),
+      line: e.line ? e.line.geometry.attributes.position.count : 0, drawn: !!(e.line && e.line.parent) }));
+  },
   get drag() { return S.drag && { id: S.drag.id, z: S.drag.z, offset: [S.drag.offset.x, S.drag.offset.y] }; },
   get mode() { return S.mode; },
   get recording() { return { id: S.recording.id, open: S.recording.open }; },
