@@ -18,6 +18,7 @@ add_message_files(
   AllowedCollisionMatrix.msg
   AttachedCollisionObject.msg
   BoundingVolume.msg
+  CellFile.msg
   CollisionObject.msg
   Constraints.msg
   DebugLevel.msg
@@ -40,6 +41,7 @@ add_message_files(
   PlanningSceneWorld.msg
   PositionConstraint.msg
   PositionIKRequest.msg
+  RobotCellInfo.msg
   RobotMode.msg
   RobotState.msg
   RobotStatus.msg
@@ -54,6 +56,7 @@ add_message_files(
 add_service_files(
   DIRECTORY srv
   FILES
+  AddRobotCell.srv
   ApplyPlanningScene.srv
   CmdJointTrajectory.srv
   DeleteTask.srv
@@ -69,6 +72,7 @@ add_service_files(
   GetTask.srv
   GetTime.srv
   HasParam.srv
+  ListRobotCells.srv
   ListTasks.srv
   MessageDetails.srv
   NodeDetails.srv
@@ -77,6 +81,7 @@ add_service_files(
   Publishers.srv
   RecordEvent.srv
   RecordPath.srv
+  RemoveRobotCell.srv
   SaveTask.srv
   SceneFile.srv
   SearchParam.srv

@@ -14,11 +14,13 @@ Profiles:
 
 - `recorder` (the default): what a VR recorder needs. Reads robot state, the planning
   scene and the planning action's answers; calls the planning-scene, kinematics, planning
-  and recorder / task library services (not delete_task) and get_robot_info; publishes
+  and recorder / task library services (not delete_task), get_robot_info and the cell
+  manager's list_robot_cells; publishes
   only the planning action's goal and cancel. No publishing of robot state or commands,
   no motion services, provides nothing.
 - `operator`: the recorder's rights plus motion: joint_path_command (service and topic),
-  robot_enable, robot_disable, stop_motion, and delete_task.
+  robot_enable, robot_disable, stop_motion, delete_task, and the cell manager's
+  add_robot_cell and remove_robot_cell (lfd_cells: a cell generated and started on request).
 - `none`: nothing (give every right explicitly).
 
 Wherever a motion right is granted (a call or publish pattern ending in a motion name,
@@ -39,6 +41,8 @@ ROBOT_INFO_SERVICES = ("get_robot_info",)
 RECORDING_SERVICES = ("start_recording", "record_event", "record_path", "describe_object", "finish_recording",
                       "list_tasks", "get_task", "save_task", "plan_stored_task")
 LIBRARY_ADMIN_SERVICES = ("delete_task",)
+CELL_LIST_SERVICES = ("list_robot_cells",)                       # lfd_cells cell_manager_node
+CELL_ADMIN_SERVICES = ("add_robot_cell", "remove_robot_cell")
 STOP_SERVICE = "stop_motion"
 MOTION_SERVICES = ("joint_path_command", "robot_enable", "robot_disable")
 MOTION_TOPICS = ("joint_path_command",)
@@ -57,7 +61,8 @@ PROFILES = {
     "recorder": {
         "subscribe": with_namespaces(STATE_TOPICS + PLAN_ACTION_RESULTS),
         "publish": with_namespaces(PLAN_ACTION_REQUESTS),
-        "call": with_namespaces(SCENE_SERVICES + PLANNING_SERVICES + ROBOT_INFO_SERVICES + RECORDING_SERVICES),
+        "call": with_namespaces(SCENE_SERVICES + PLANNING_SERVICES + ROBOT_INFO_SERVICES + RECORDING_SERVICES
+                                + CELL_LIST_SERVICES),
         "provide": [],
     },
     "none": {right: [] for right in RIGHTS},
@@ -65,7 +70,8 @@ PROFILES = {
 PROFILES["operator"] = {
     "subscribe": list(PROFILES["recorder"]["subscribe"]),
     "publish": PROFILES["recorder"]["publish"] + with_namespaces(MOTION_TOPICS),
-    "call": PROFILES["recorder"]["call"] + with_namespaces(MOTION_SERVICES + (STOP_SERVICE,) + LIBRARY_ADMIN_SERVICES),
+    "call": PROFILES["recorder"]["call"] + with_namespaces(MOTION_SERVICES + (STOP_SERVICE,) + LIBRARY_ADMIN_SERVICES
+                                                           + CELL_ADMIN_SERVICES),
     "provide": [],
 }
 DEFAULT_PROFILE = "recorder"
@@ -156,6 +162,9 @@ class AllowList:
         """The __error text for a refused use: names the right and the name."""
         if is_motion(right, resolved) and not self.profile.startswith("operator"):
             hint = "motion rights come with ~profile:=operator"
+        elif (right == "call" and _last_segment(resolved) in CELL_ADMIN_SERVICES
+              and not self.profile.startswith("operator")):
+            hint = "adding and removing robot cells comes with ~profile:=operator"
         else:
             hint = f"~extra_{right} adds names"
         return (f"refused: no right to {_VERB[right]} {resolved}: it is not in the bridge's allow-list for "
