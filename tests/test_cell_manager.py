@@ -9,7 +9,8 @@ client as a Unity recorder would be:
   control server on the simulated controller, robot_state_publisher), is listed as running, plans the use case through the bridge, and
   the plan executes on the simulated controller (joint_states end at the plan's last point);
 - a recorder profile lists the cells but may neither add nor remove (refused by the bridge
-  naming the right);
+  naming the right), through the TCP bridge and the rosbridge WebSocket endpoint; the
+  operator's rosbridge reaches the manager;
 - a malformed URDF, a 7-axis chain and an upload over the limit are refused with one-line
   reasons, and nothing of them is in the library or on the master;
 - a manager restart brings the cell back in /kr6; removing it stops its nodes, clears its
@@ -72,12 +73,18 @@ def stack(ros_master, rospy_client, tmp_path_factory):
                           "_recording_services:=false"], name="cm_operator"),
         "recorder": Node(ros_master, "lfd_bridge", "tcp_bridge_node",
                          ["__name:=cm_recorder", "_tcp_port:=0", "_recording_services:=false"], name="cm_recorder"),
+        "ws_operator": Node(ros_master, "lfd_bridge", "rosbridge_websocket_node",
+                            ["__name:=cm_ws_operator", "_port:=0", "_profile:=operator"], name="cm_ws_operator"),
+        "ws_recorder": Node(ros_master, "lfd_bridge", "rosbridge_websocket_node",
+                            ["__name:=cm_ws_recorder", "_port:=0"], name="cm_ws_recorder"),
     }
     state = {"library": library, "rospy": rospy_client, "master": ros_master, "bridges": bridges}
     try:
         for b in bridges.values():
             b.start()
         state["manager"] = start_manager(ros_master, library)
+        for k in ("ws_operator", "ws_recorder"):
+            bridges[k].wait_for_service(f"/cm_{k}/ready", timeout=60)
         state["ports"] = {k: bound_port(rospy_client, f"cm_{k}", b) for k, b in bridges.items()}
         yield state
     finally:
@@ -177,6 +184,33 @@ def test_a_recorder_may_list_but_not_add_or_remove(stack, kr6):
         with pytest.raises(BridgeError, match=r"refused: no right to call /remove_robot_cell"):
             c.call(REMOVE, "lfd_msgs/RemoveRobotCell", RemoveRobotCellRequest("kr6"))
     assert not (stack["library"] / "rec").exists() and served(stack["master"], "/kr6")
+
+
+def ws_call(stack, which, service, args):
+    """One call_service over the rosbridge v2 WebSocket endpoint: (result, values)."""
+    import json
+    from websockets.sync.client import connect
+    with connect(f"ws://127.0.0.1:{stack['ports'][which]}/") as ws:
+        ws.send(json.dumps({"op": "call_service", "id": "c", "service": service, "args": args}))
+        while True:
+            answer = json.loads(ws.recv(timeout=60))
+            if answer.get("op") == "service_response":
+                return answer["result"], answer["values"]
+
+
+def test_through_rosbridge_the_recorder_lists_and_only_the_operator_adds(stack, kr6):
+    pytest.importorskip("websockets.sync.client")
+    ok, values = ws_call(stack, "ws_recorder", LIST, {})
+    assert ok and [c["name"] for c in values["cells"]] == ["kr6"] and values["cells"][0]["state"] == "running"
+    ok, values = ws_call(stack, "ws_recorder", ADD, {"name": "web", "robot": "package://lfd_robots/gp8/urdf/x.xacro"})
+    assert not ok and "no right to call /add_robot_cell" in str(values), values
+    assert "adding and removing robot cells comes with ~profile:=operator" in str(values), values
+    ok, values = ws_call(stack, "ws_recorder", REMOVE, {"name": "kr6"})
+    assert not ok and "no right to call /remove_robot_cell" in str(values), values
+    # the operator reaches the manager, which answers (here: a name it refuses)
+    ok, values = ws_call(stack, "ws_operator", ADD, {"name": "my cell", "robot": "package://lfd_robots/gp8/x.xacro"})
+    assert ok and values["success"] is False and "a cell name is a letter" in values["message"], values
+    assert served(stack["master"], "/kr6")
 
 
 @pytest.mark.parametrize("case, needles", [
