@@ -287,7 +287,7 @@ def test_100000_points_do_not_hang_the_node(control_server):
     t_call = time.monotonic()
     code = r.send(JOINTS, t, pos)
     took = time.monotonic() - t_call
-    assert code == Code.SUCCESS and took < 15.0
+    assert code == Code.SUCCESS and took < 60.0         # a hang guard: 2-4 s here, 24 s at load 11
     assert r.wait_log("executing 100000 points over 100.000 s")
     assert wait_for(lambda: r.position()[0] > 0.0, 2.0)
     stamps = [tt for tt, _ in r.since(t_call - 0.5)]

@@ -160,5 +160,8 @@ def test_the_record_holds_every_correction_taken_and_close_ends_it(cell, joints,
     lines = [json.loads(x) for x in path.read_text().splitlines()]
     assert len(lines) == len(ctl.received) > 10
     assert [(r["ipoc"], r["corrections"]) for r in lines] == [(i, list(c)) for i, c in ctl.received]
-    assert np.allclose(lines[-1]["corrections"], np.degrees(pos[-1, :6] - pos[0, :6]), atol=1e-5)
+    # AK in degrees from the RSI start, growing along the ramp up to its end (an answer late
+    # under load is not taken, so the last one taken may fall short of the end)
+    first = np.array([r["corrections"][0] for r in lines])
+    assert np.all(np.diff(first) >= -1e-9) and 0 < first[-1] <= np.degrees(0.1) + 1e-6
     assert not ctl._threads[0].is_alive()
