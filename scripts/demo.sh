@@ -3,6 +3,8 @@
 # --hosts netns: the same demo across three hosts made with network namespaces
 # (scripts/demo_hosts.sh, docs/multihost.md); --hosts local (default): on this machine.
 # --web: also start each cell's web twin, print its URL and stay up (docs/web_twin.md).
+# --add-robot XACRO|URDF: also add that robot through the cell manager, as a recorder would
+# (URDF text and meshes over the operator bridge), and run the use case on it (src/lfd_cells).
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 hosts=local

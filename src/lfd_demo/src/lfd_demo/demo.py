@@ -204,6 +204,43 @@ class Cell:
         stop_all(self.nodes)
 
 
+class AddedCell(Cell):
+    """A cell added while the demo runs, as a recorder would add it (--add-robot FILE): sent
+    to the cell manager over the operator bridge (lfd_demo.added_cell), which generates it and
+    starts its nodes in /NAME; the demo adds the cell's recorder bridge there. Simulated
+    controller."""
+
+    def __init__(self, name, path, master, log_dir, stack, hosts=None):
+        self.name, self.ns = name, f"/{name}"
+        self.controller, self.web, self.web_url, self.protocol = "simulated", False, None, ""
+        self.hosts = hosts or LOCAL
+        self.port = free_port()
+        self.master, self.log_dir = master, log_dir
+        self.path, self.stack = Path(path), stack
+        self.nodes, self.result = [], {}
+
+    def start(self):
+        import rospy
+        res, wall = self.stack.add(self.name, self.path, progress)
+        if not res.success:
+            raise Failure(f"{self.ns}: add_robot_cell {self.path.name}: {res.message}")
+        progress(f"{self.ns}: {res.message} (the call {wall:.1f} s)")
+        folder = self.stack.library / self.name
+        parts = [p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+        if str(self.stack.library) not in parts:          # the cell is the package NAME_cell of the library
+            os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join([str(self.stack.library)] + parts)
+        _CELL_REFS[self.name] = str(folder)
+        self.xacro, self.srdf, self.grasp = _generated_paths(self.name)
+        self.protocol = rospy.get_param(f"{self.ns}/controller_protocol", "")
+        node = self.hosts.node(self.master, "lfd_bridge", "tcp_bridge_node",
+                               [f"__ns:={self.ns}", f"_tcp_port:={self.port}",
+                                f"_task_library:={self.log_dir / ('tasks_' + self.name)}"] + self.hosts.bridge_args(),
+                               name=f"tcp_bridge_node_{self.name}").start()
+        self.nodes.append(node)
+        node.wait_for_service(f"{self.ns}/start_recording", timeout=60)
+        progress(f"{self.ns}: bridge on {self.hosts.bridge_ip}:{self.port} (the cell's nodes are the cell manager's)")
+
+
 def record_and_plan(cell, events, sources):
     """As the recorder would: over the cell's TCP bridge, sync the workcell, record the
     demonstration, plan it. Returns (MTDF text, TaskPlanning-like response)."""
@@ -349,7 +386,7 @@ def placements_from_execution(model, tcp, trajectory, segments, ex_times, ex_pos
     return poses
 
 
-def run(cells, keep=False, report_dir=None, controller="simulated", hosts=None, web=False):
+def run(cells, keep=False, report_dir=None, controller="simulated", hosts=None, web=False, add_robots=()):
     from lfd_task_planner import mtdf
     from lfd_task_planner.transforms import pose_to_matrix, rotation_angle_between
     from .usecase import planner as core_planner
@@ -367,7 +404,7 @@ def run(cells, keep=False, report_dir=None, controller="simulated", hosts=None, 
     for key in ("ROS_IP", "ROS_HOSTNAME"):        # the one the master's host does not use
         if key not in ros_env:
             os.environ.pop(key, None)
-    started = []
+    started, extra_nodes = [], []
     interrupted = {"flag": False}
 
     def on_sigint(signum, frame):
@@ -383,6 +420,19 @@ def run(cells, keep=False, report_dir=None, controller="simulated", hosts=None, 
             cell = Cell(name, i, master, master.log_dir, controller, hosts, web)
             started.append(cell)
             cell.start()
+        if add_robots:                   # --add-robot: through the cell manager, as a recorder would
+            from .added_cell import CellManagerStack, cell_name
+            stack = CellManagerStack(master, master.log_dir, report_dir / "cell_library", hosts, WORKCELL)
+            extra_nodes.extend(stack.nodes)
+            progress(f"cell manager (library {stack.library}) and the operator bridge on "
+                     f"{hosts.bridge_ip}:{stack.port}")
+            taken = set(cells)
+            for path in add_robots:
+                name = cell_name(path, taken)
+                taken.add(name)
+                cell = AddedCell(name, path, master, master.log_dir, stack, hosts)
+                started.append(cell)
+                cell.start()
         if hosts.distributed:
             check_hosts(hosts, master)
         events = read_events()
@@ -473,7 +523,7 @@ def run(cells, keep=False, report_dir=None, controller="simulated", hosts=None, 
         return 1
     finally:
         signal.signal(signal.SIGINT, previous)
-        stop_all([node for cell in started for node in cell.nodes])
+        stop_all([node for cell in started for node in cell.nodes] + extra_nodes)
         master.stop()
         progress("stopped every process it started")
 
@@ -615,13 +665,21 @@ def main(argv=None):
     parser.add_argument("--controller", choices=("simulated", "simple_message"), default="simulated",
                         help="simulated: in-process robots; simple_message: each cell's vendor protocol "
                              "(robots/*/config/controller.yaml) to a simulated controller of that protocol")
+    parser.add_argument("--add-robot", action="append", default=[], metavar="XACRO|URDF",
+                        help="also add this robot (its robot xacro or a URDF; its support package on "
+                             "ROS_PACKAGE_PATH) through the cell manager, as a recorder would: URDF text and "
+                             "meshes over the operator bridge; repeatable; simulated controller")
     args = parser.parse_args(argv)
+    for path in args.add_robot:
+        if not Path(path).is_file():
+            parser.error(f"--add-robot {path}: no such file (give the robot's xacro or a URDF)")
     from lfd_task_planner.description.cell import CellError
     try:
         cells = cells_from(args.robots)
     except CellError as exc:
         parser.error(f"--robots: {exc}")
-    return run(cells, args.keep, args.report, args.controller, web=args.web)
+    return run(cells, args.keep, args.report, args.controller, web=args.web,
+               add_robots=[Path(p).resolve() for p in args.add_robot])
 
 
 if __name__ == "__main__":
