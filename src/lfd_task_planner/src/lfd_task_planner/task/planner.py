@@ -108,6 +108,7 @@ class PlanResult:
     seconds: float = 0.0
     events: list = field(default_factory=list)   # (point index, "attach"/"detach", object, link)
     matches: str = ""                            # which object each rule descriptor matched
+    task: object = None                          # the task as planned (rule descriptors resolved to ids)
 
 
 def _translate(t, dxyz, world=True):
@@ -240,6 +241,7 @@ class TaskPlanner:
             if result.code != ec.INVALID_MOTION_PLAN or time.perf_counter() > deadline:
                 break
         result.seconds = time.perf_counter() - t0
+        result.task = task
         if matched:
             result.message = f"{result.message}; {matched}"
             result.matches = matched

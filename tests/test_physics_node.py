@@ -1,0 +1,66 @@
+"""The task planner's ~physics_check through the real nodes (GP8 cell in /phys: scene server
+with tests/data/overhang_scene.yaml, task_planner_node _physics_check:=true): a cube set on
+a pedestal with 60 % of its base over the edge passes the geometric place check but is
+refused (fell off, naming the keyframe); with 20 % it plans and the answer carries the
+physics line."""
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = REPO / "tests/data"
+NS = "/phys"
+
+
+@pytest.fixture(scope="module")
+def cell(ros_master, rospy_client):
+    from lfd_demo import usecase
+    from lfd_demo.processes import Node
+    from lfd_task_planner.description.model import expand_xacro
+    xacro, srdf, grasp = usecase.cell_paths("gp8")
+    rospy_client.set_param(f"{NS}/robot_description", expand_xacro(xacro))
+    rospy_client.set_param(f"{NS}/robot_description_semantic", srdf.read_text())
+    for name in ("joint_names.yaml", "controller.yaml"):
+        for key, value in yaml.safe_load((REPO / f"robots/gp8/config/{name}").read_text()).items():
+            rospy_client.set_param(f"{NS}/{key}", value)
+    ns = f"__ns:={NS}"
+    nodes = [Node(ros_master, "lfd_scene_sync", "scene_server_node",
+                  [ns, f"_scene_file:={DATA / 'overhang_scene.yaml'}"], name="phys_scene"),
+             Node(ros_master, "lfd_task_planner", "task_planner_node",
+                  [ns, f"_grasp_data:={grasp}", "_physics_check:=true", "_start_state:=scene"], name="phys_planner")]
+    try:
+        for n in nodes:
+            n.start()
+        nodes[0].wait_for_service(f"{NS}/get_planning_scene", timeout=60)
+        nodes[1].wait_for_service(f"{NS}/compute_motion_plan_from_task", timeout=180)
+        yield rospy_client
+    except BaseException:
+        for n in nodes:
+            print(f"--- {n.name} ---\n{n.log_text(20000)}")
+        raise
+    finally:
+        for n in reversed(nodes):
+            n.stop()
+
+
+def plan(rospy, name):
+    from geometry_msgs.msg import Pose
+    from lfd_msgs.srv import TaskPlanning
+    o = Pose()
+    o.orientation.w = 1.0
+    return rospy.ServiceProxy(f"{NS}/compute_motion_plan_from_task", TaskPlanning)(
+        (DATA / f"{name}.mtdf.yaml").read_text(), o, 30.0)
+
+
+def test_a_cube_mostly_over_the_edge_is_refused_by_the_physics_check(cell):
+    res = plan(cell, "overhang_60")
+    assert res.error_code.val != 1, res.message
+    assert res.message.startswith("physics check (~physics_check): keyframe 1 (place 'cube'): fell off"), res.message
+    assert res.failed_keyframe == 1 and not res.trajectory.points
+
+
+def test_a_cube_a_fifth_over_the_edge_stands_and_the_answer_says_so(cell):
+    res = plan(cell, "overhang_20")
+    assert res.error_code.val == 1, res.message
+    assert "physics: 1 placed objects stand" in res.message, res.message
