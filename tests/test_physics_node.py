@@ -64,3 +64,17 @@ def test_a_cube_a_fifth_over_the_edge_stands_and_the_answer_says_so(cell):
     res = plan(cell, "overhang_20")
     assert res.error_code.val == 1, res.message
     assert "physics: 1 placed objects stand" in res.message, res.message
+
+
+def test_plan_mtdf_physics_prints_each_object_and_its_verdict(cell, ros_master):
+    """rosrun lfd_task_planner plan_mtdf --physics: the plan played offline in MuJoCo with the
+    namespace's robot_description, scene and planned_task events."""
+    import os
+    import subprocess
+    env = dict(os.environ, ROS_MASTER_URI=ros_master.uri)
+    proc = subprocess.run(["rosrun", "lfd_task_planner", "plan_mtdf", str(DATA / "overhang_20.mtdf.yaml"),
+                           "--ns", NS, "--physics"], env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    line = next(l for l in proc.stdout.splitlines() if l.strip().startswith("cube"))
+    assert "stands" in line and "mm from its place" in line, proc.stdout
+    assert "physics: 1 placed objects stand" in proc.stdout
