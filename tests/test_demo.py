@@ -35,9 +35,14 @@ def test_demo_end_to_end(tmp_path, controller):
         assert error_mm < 1.0 and error_rad < 0.01, row            # from the executed joint states
     assert "stopped every process it started" in out.stdout
     for robot in ("gp8", "irb1600"):
-        for name in ("final.png", "stack.png", "joints.png", "planned_trajectory.yaml",
+        for name in ("final.png", "stack.png", "settled.png", "joints.png", "planned_trajectory.yaml",
                      "executed_joint_states.yaml", "summary.json"):
             assert (report / f"{robot}_{name}").stat().st_size > 1000 or name == "summary.json", name
+        # the physics line: the plan played in MuJoCo, the stack stands
+        summary = __import__("json").loads((report / f"{robot}_summary.json").read_text())
+        assert summary["physics"]["stands"] is True, summary["physics"]
+        assert all(o["error_m"] < 0.002 for o in summary["physics"]["objects"].values()), summary["physics"]
+        assert f"/{robot}: physics: 4 placed objects stand" in out.stdout
         executed = yaml.safe_load((report / f"{robot}_executed_joint_states.yaml").read_text())
         assert len(executed["points"]) > 100
         # the cell's joint_limits.yaml is in effect (loaded into robot_description_planning):

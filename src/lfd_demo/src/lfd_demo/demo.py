@@ -486,7 +486,10 @@ def run(cells, keep=False, report_dir=None, controller="simulated", hosts=None, 
             progress(f"{cell.ns}: the planning scene followed the execution: every box where it was set down "
                      f"(at most {max(e[0] for e in in_scene.values()) * 1000:.3f} mm from its place pose), "
                      f"nothing attached")
-            cell.result.update(final=final, placement=(worst_p, worst_r), clearance=(clearance, pair))
+            settled = physics_check(planner, plan, events_at, objects, task, origin)
+            progress(f"{cell.ns}: {settled.message}")
+            cell.result.update(final=final, placement=(worst_p, worst_r), clearance=(clearance, pair),
+                               physics=settled)
             rows.append((cell.name, plan.planning_seconds, plan.trajectory.points[-1].time_from_start.to_sec(),
                          len(plan.trajectory.points), clearance, worst_p, worst_r))
             write_report(report_dir, cell, planner, final, names, ex_t, ex_q)
@@ -541,6 +544,20 @@ def check_hosts(hosts, master):
         raise Failure("nodes on the wrong host: " + "; ".join(wrong))
 
 
+def physics_check(planner, plan, events, objects, task, origin):
+    """The plan played in MuJoCo (lfd_task_planner.physics): does the stack stand."""
+    from lfd_task_planner.physics import check_plan
+    from lfd_task_planner.physics.check import place_targets
+    from lfd_task_planner.task.trajectory import Segment, Trajectory
+    pts = plan.trajectory.points
+    q = np.array([p.positions for p in pts])
+    traj = Trajectory(list(plan.trajectory.joint_names), np.array([p.time_from_start.to_sec() for p in pts]), q,
+                      np.array([p.velocities for p in pts]), np.zeros_like(q),
+                      [Segment(s.keyframe_index, s.keyframe_type, s.object_id, s.stage, s.first_point, s.last_point)
+                       for s in plan.segments])
+    return check_plan(planner.model, objects, traj, events, place_targets(task, origin))
+
+
 def write_report(folder, cell, planner, final, names, ex_t, ex_q):
     """Pictures, the joint plot and the trajectories (planned and executed) of one cell."""
     plan = cell.result["plan"]
@@ -552,6 +569,14 @@ def write_report(folder, cell, planner, final, names, ex_t, ex_q):
     centre = np.mean([p.pose[:3, 3] for p in stack.values()], axis=0)
     report.render(folder / f"{cell.name}_stack.png", f"{cell.name}: the stack", report.object_meshes(stack),
                   focus=centre, elev=12)
+    settled = cell.result.get("physics")
+    if settled is not None:
+        poses = {k: (o.final if o.final is not None else final[k]) for k, o in settled.objects.items()}
+        shown = {k: _with_pose(v, poses.get(k, final[k])) for k, v in _objects().items() if k != "table"}
+        report.render(folder / f"{cell.name}_settled.png",
+                      f"{cell.name}: after the task and 2 s of settling (MuJoCo): "
+                      + ("everything stands" if settled.ok else "; ".join(o.verdict for o in settled.problems)),
+                      report.object_meshes(shown), focus=centre, elev=12)
     report.plot_joints(folder / f"{cell.name}_joints.png", f"{cell.name}: executed joint positions",
                        ex_t - ex_t[0], ex_q, names)
     pts = plan.trajectory.points
@@ -566,7 +591,11 @@ def write_report(folder, cell, planner, final, names, ex_t, ex_q):
     (folder / f"{cell.name}_summary.json").write_text(json.dumps({
         "planning_seconds": plan.planning_seconds, "points": len(pts),
         "duration": pts[-1].time_from_start.to_sec(), "clearance_m": cell.result["clearance"][0],
-        "placement_error_m": cell.result["placement"][0], "placement_error_rad": cell.result["placement"][1]},
+        "placement_error_m": cell.result["placement"][0], "placement_error_rad": cell.result["placement"][1],
+        "physics": None if cell.result.get("physics") is None else {
+            "stands": cell.result["physics"].ok, "message": cell.result["physics"].message,
+            "objects": {k: {"verdict": o.verdict, "error_m": o.error, "slip_m": o.slip}
+                        for k, o in cell.result["physics"].objects.items()}}},
         indent=2))
 
 
