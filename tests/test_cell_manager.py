@@ -207,6 +207,13 @@ def test_through_rosbridge_the_recorder_lists_and_only_the_operator_adds(stack, 
     assert "adding and removing robot cells comes with ~profile:=operator" in str(values), values
     ok, values = ws_call(stack, "ws_recorder", REMOVE, {"name": "kr6"})
     assert not ok and "no right to call /remove_robot_cell" in str(values), values
+    # a namespace another cell uses is not taken over
+    stack["rospy"].set_param("/taken/robot_description", "<robot name='other'/>")
+    try:
+        ok, values = ws_call(stack, "ws_operator", ADD, {"name": "taken", "robot": "package://lfd_robots/gp8/x.xacro"})
+    finally:
+        stack["rospy"].delete_param("/taken")
+    assert ok and not values["success"] and "the namespace /taken is in use" in values["message"], values
     # the operator reaches the manager, which answers (here: a name it refuses)
     ok, values = ws_call(stack, "ws_operator", ADD, {"name": "my cell", "robot": "package://lfd_robots/gp8/x.xacro"})
     assert ok and values["success"] is False and "a cell name is a letter" in values["message"], values

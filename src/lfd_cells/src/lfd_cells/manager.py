@@ -43,6 +43,10 @@ class Master:
         env["ROS_MASTER_URI"] = self.uri
         return env
 
+    def has_param(self, name):
+        code, _, value = xmlrpc.client.ServerProxy(self.uri).hasParam("/cell_manager", name)
+        return code == 1 and bool(value)
+
     def lookup_service(self, name):
         code, _, uri = xmlrpc.client.ServerProxy(self.uri).lookupService("/cell_manager", name)
         return uri if code == 1 else None
@@ -172,6 +176,9 @@ class CellManager:
         if request.name in self.running:
             raise CellLibraryError(f"cell '{request.name}' is already running in /{request.name}: remove it first "
                                    f"(remove_robot_cell) or choose another name")
+        if self.library.get(request.name) is None and self.master.has_param(f"/{request.name}/robot_description"):
+            raise CellLibraryError(f"the namespace /{request.name} is in use (it has a robot_description, not of this "
+                                   f"manager's library): choose another name")
         cell, report = self.library.add(request)
         run = self.start(cell)
         if run.state != "running":
