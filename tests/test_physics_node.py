@@ -28,12 +28,18 @@ def cell(ros_master, rospy_client):
     nodes = [Node(ros_master, "lfd_scene_sync", "scene_server_node",
                   [ns, f"_scene_file:={DATA / 'overhang_scene.yaml'}"], name="phys_scene"),
              Node(ros_master, "lfd_task_planner", "task_planner_node",
-                  [ns, f"_grasp_data:={grasp}", "_physics_check:=true", "_start_state:=scene"], name="phys_planner")]
+                  [ns, f"_grasp_data:={grasp}", "_physics_check:=true", "_start_state:=scene"], name="phys_planner"),
+             Node(ros_master, "lfd_task_planner", "task_planner_node",
+                  [ns, f"_grasp_data:={grasp}", "_physics_check:=true", "_start_state:=scene",
+                   "_physics_properties:={cube: {mass: 5.0}}", "__name:=slippery_planner",
+                   "compute_motion_plan_from_task:=slippery/compute_motion_plan_from_task",
+                   "planned_task:=slippery/planned_task", "plan_task:=slippery/plan_task"], name="phys_slippery")]
     try:
         for n in nodes:
             n.start()
         nodes[0].wait_for_service(f"{NS}/get_planning_scene", timeout=60)
         nodes[1].wait_for_service(f"{NS}/compute_motion_plan_from_task", timeout=180)
+        nodes[2].wait_for_service(f"{NS}/slippery/compute_motion_plan_from_task", timeout=180)
         yield rospy_client
     except BaseException:
         for n in nodes:
@@ -44,12 +50,12 @@ def cell(ros_master, rospy_client):
             n.stop()
 
 
-def plan(rospy, name):
+def plan(rospy, name, service="compute_motion_plan_from_task"):
     from geometry_msgs.msg import Pose
     from lfd_msgs.srv import TaskPlanning
     o = Pose()
     o.orientation.w = 1.0
-    return rospy.ServiceProxy(f"{NS}/compute_motion_plan_from_task", TaskPlanning)(
+    return rospy.ServiceProxy(f"{NS}/{service}", TaskPlanning)(
         (DATA / f"{name}.mtdf.yaml").read_text(), o, 30.0)
 
 
@@ -78,3 +84,12 @@ def test_plan_mtdf_physics_prints_each_object_and_its_verdict(cell, ros_master):
     line = next(l for l in proc.stdout.splitlines() if l.strip().startswith("cube"))
     assert "stands" in line and "mm from its place" in line, proc.stdout
     assert "physics: 1 placed objects stand" in proc.stdout
+
+
+def test_physics_properties_reach_the_check(cell):
+    """~physics_properties: the same cube weighing 5 kg (49 N against 2 x 20 N of grip at friction 0.6)
+    does not stay in the fingers."""
+    res = plan(cell, "overhang_20", "slippery/compute_motion_plan_from_task")
+    assert res.error_code.val != 1, res.message
+    assert "physics check (~physics_check): keyframe" in res.message and "'cube'" in res.message, res.message
+    assert "slip" in res.message or "fell" in res.message, res.message
