@@ -358,7 +358,9 @@ def test_reconnects_with_backoff_and_sends_no_stale_points(controller, client, j
     assert wait_for(lambda: b.ready()[0])
     t, pos = ramp(joints, b.state().positions, 0.4, 2.0, 41)
     assert run(server, joints, t, pos).ok
-    time.sleep(0.3)
+    # under way: the controller has points of it (a fixed wait was not enough at load 6 with
+    # 4 test workers: the stream had not started, so the drop cut no trajectory)
+    assert wait_for(lambda: b.busy() and len(ctl.received) >= 3, 5.0)
     ctl.close()                                               # the controller goes away
     assert wait_for(lambda: b.fault() is not None and b.fault()[0] == ERROR_NOT_CONNECTED, 1.0)
     st = b.state().status
