@@ -98,7 +98,8 @@ def twin(ros_master, rospy_client, tmp_path_factory):
     nodes = [Node(ros_master, "lfd_scene_sync", "scene_server_node", [ns, f"_scene_file:={SCENE}"], name="wt_scene"),
              Node(ros_master, "lfd_task_planner", "kinematics_node", [ns], name="wt_kin"),
              Node(ros_master, "lfd_task_planner", "task_planner_node",
-                  [ns, f"_grasp_data:={REPO}/robots/gp8/config/grasp_data.yaml"], name="wt_planner"),
+                  [ns, f"_grasp_data:={REPO}/robots/gp8/config/grasp_data.yaml", "_physics_check:=true"],
+                  name="wt_planner"),
              Node(ros_master, "lfd_robot_control", "control_server_node", [ns], name="wt_control"),
              Node(ros_master, "lfd_bridge", "web_twin_node",
                   [ns, "_port:=0", "_profile:=operator", f"_scene_file:={SCENE}", "_recording_services:=true",
@@ -390,6 +391,9 @@ def test_demonstrate_plan_and_execute_in_the_browser(twin, browser, tmp_path):
     plan = page.twin("plan")
     assert plan["state"] == "ok", plan
     assert 10 < plan["duration"] < 40 and plan["points"] > 100
+    # the physics verdict beside the plan (the planner runs ~physics_check)
+    assert plan["physics"] and plan["physics"].startswith("physics: ") and " stand after " in plan["physics"], plan
+    assert page.js("return document.getElementById('plan-physics').className") == "ok"
 
     # the MTDF the recording service made: the intended places within tolerance
     from lfd_task_planner import mtdf

@@ -914,6 +914,8 @@ function invalidatePlan() {
   if (S.mode === 'preview') stopPreview();
   S.plan = null;
   $('plan-result').textContent = '';
+  $('plan-physics').textContent = '';
+  $('plan-physics').className = '';
   $('plan-start').textContent = '';
   $('execute').disabled = true;
   $('timeline').disabled = true;
@@ -964,6 +966,17 @@ async function plan() {
   }
 }
 
+// the physics check's verdict (the planner runs it with ~physics_check): its own line beside the plan
+function physicsVerdict(message, planned) {
+  const el = $('plan-physics');
+  const refused = /^physics check \(~physics_check\): (.*)$/.exec(message || '');
+  const stands = /(physics: [^;]*)/.exec(message || '');
+  const text = refused ? `physics: does not stand: ${refused[1]}` : (planned && stands ? stands[1] : '');
+  el.textContent = text;
+  el.className = refused ? 'failed' : (text ? 'ok' : '');
+  return text || null;
+}
+
 function showFailure(res) {
   const li = [...$('keyframes').children].find((x) => Number(x.dataset.index) === res.failed_keyframe);
   if (li) {
@@ -972,7 +985,9 @@ function showFailure(res) {
     li.scrollIntoView({ block: 'nearest' });
   }
   $('plan-result').textContent = `no plan (error code ${res.error_code.val}): ${res.message}`;
-  window.lfdTwin.plan = { state: 'failed', message: res.message, failed_keyframe: res.failed_keyframe, code: res.error_code.val };
+  const physics = physicsVerdict(res.message, false);
+  window.lfdTwin.plan = { state: 'failed', message: res.message, failed_keyframe: res.failed_keyframe, code: res.error_code.val,
+                          physics };
   status('planning failed: see the keyframe', 'error');
 }
 
@@ -1069,6 +1084,7 @@ function startPreview(res, wall) {
   $('plan-result').textContent = `planned: ${pb.duration.toFixed(1)} s, ${res.trajectory.points.length} points, ` +
     `${stages} stages, in ${res.planning_seconds.toFixed(2)} s`;
   $('plan-start').textContent = res.message;              // the planner says where the plan starts
+  const physics = physicsVerdict(res.message, true);
   $('timeline').disabled = false;
   $('play').disabled = false;
   $('execute').disabled = !S.config.can_execute;
@@ -1081,7 +1097,7 @@ function startPreview(res, wall) {
   window.lfdTwin.plan = { state: 'ok', duration: pb.duration, points: res.trajectory.points.length,
                           planning_seconds: res.planning_seconds, wall_seconds: wall, segments: res.segments.length,
                           message: res.message, joint_names: res.trajectory.joint_names,
-                          first: res.trajectory.points[0].positions };
+                          first: res.trajectory.points[0].positions, physics };
   status('plan ready: preview playing');
 }
 
