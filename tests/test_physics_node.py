@@ -93,3 +93,24 @@ def test_physics_properties_reach_the_check(cell):
     assert res.error_code.val != 1, res.message
     assert "physics check (~physics_check): keyframe" in res.message and "'cube'" in res.message, res.message
     assert "slip" in res.message or "fell" in res.message, res.message
+
+
+def test_the_scene_files_mass_reaches_the_check(cell):
+    """A scene file's `mass:` (the scene server leaves it in scene_physics_properties): the
+    cube loaded again weighing 5 kg is refused by the planner that has no ~physics_properties."""
+    from lfd_msgs.srv import SceneFile
+    heavy = (DATA / "overhang_scene.yaml").read_text().replace(
+        "- id: cube\n  type: box\n", "- id: cube\n  type: box\n  mass: 5.0\n")
+    assert "mass: 5.0" in heavy
+    path = Path(__import__("tempfile").mkdtemp()) / "heavy_scene.yaml"
+    path.write_text(heavy)
+    load = cell.ServiceProxy(f"{NS}/scene_server_node/load_scene", SceneFile)
+    try:
+        assert load(str(path)).success
+        assert cell.get_param(f"{NS}/scene_physics_properties") == {"cube": {"mass": 5.0}}
+        res = plan(cell, "overhang_20")
+        assert res.error_code.val != 1 and "physics check (~physics_check): keyframe" in res.message, res.message
+    finally:
+        assert load(str(DATA / "overhang_scene.yaml")).success
+    assert cell.get_param(f"{NS}/scene_physics_properties") == {}
+    assert plan(cell, "overhang_20").error_code.val == 1

@@ -18,7 +18,8 @@ from .shapes import (PRIMITIVE_CODES, PRIMITIVE_NAMES, Mesh, Primitive, make_mes
 
 TOP_KEYS = {"name", "description", "frame", "task_origin", "metadata", "objects", "attached",
             "joint_state", "colors"}
-OBJECT_KEYS = {"id", "frame", "pose", "color", "type", "shapes", "subframes"}
+OBJECT_KEYS = {"id", "frame", "pose", "color", "type", "shapes", "subframes", "mass", "friction"}
+PHYSICS_KEYS = ("mass", "friction")      # for the physics check (kg, Coulomb coefficient); not on the wire
 ATTACHED_KEYS = OBJECT_KEYS | {"link", "touch_links", "weight"}
 SHAPE_KINDS = ("box", "sphere", "cylinder", "cone", "mesh", "plane")
 
@@ -250,6 +251,16 @@ def loads(text, source="<scene>"):
                 diff.attached.append(AttachOp(link, op, tuple(touch), None, float(weight), op.label))
             if color is not None:
                 diff.colors.append((op.id, color, op.label))
+            physics = {}
+            for key in PHYSICS_KEYS:
+                if key in node:
+                    value = node[key]
+                    if isinstance(value, bool) or not isinstance(value, (int, float)) or not \
+                            math.isfinite(float(value)) or not float(value) > 0:
+                        r.fail(node, f"{op.label.split(': ', 1)[1]}: {key} must be a number > 0, got {value!r}")
+                    physics[key] = float(value)
+            if physics:
+                meta.setdefault("physics", {})[op.id] = physics
     colors = data.get("colors") or {}
     if not isinstance(colors, dict):
         r.fail(colors, "colors must be a mapping id -> [r, g, b, a]", data)
@@ -349,7 +360,8 @@ def dumps(scene, metadata=None, header=""):
         data["task_origin"] = _pose(metadata["task_origin"])
     if "metadata" in metadata:
         data["metadata"] = metadata["metadata"]
-    data["objects"] = [_object(o, scene.colors) for o in scene.world.values()]
+    physics = metadata.get("physics") or {}
+    data["objects"] = [dict(_object(o, scene.colors), **physics.get(o.id, {})) for o in scene.world.values()]
     if scene.attached:
         data["attached"] = []
         for a in scene.attached.values():
