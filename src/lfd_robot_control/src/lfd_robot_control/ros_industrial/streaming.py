@@ -176,6 +176,7 @@ class SimpleMessageBackend(Backend):
         self._fault = None              # (error_code, reason), latched until the next accepted trajectory
         self._up = {"motion": False, "state": False}
         self._stream = None
+        self._stopping = None           # the trajectory a STOP was asked for, until the controller confirms it
         self._pending = []              # commands for the motion thread
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
@@ -294,12 +295,20 @@ class SimpleMessageBackend(Backend):
             self._pending = [c for c in self._pending if c[0] != "run"]
             if not self._up["motion"]:
                 return False
+            # until the controller confirms the STOP, a connection lost meanwhile still cut
+            # this trajectory (robot_status shows that, as without the stop)
+            self._stopping = stream
             self._pending.append(("stop", done, result))
         if stream is not None:
             stream.fail("stopped before the controller took the first point")
         self._wake()
         done.wait(self.reply_timeout + 1.0)
-        return bool(result.get("ok", False))
+        ok = bool(result.get("ok", False))
+        if ok:
+            with self._lock:
+                if self._stopping is stream:
+                    self._stopping = None
+        return ok
 
     def busy(self):
         with self._lock:
@@ -409,6 +418,7 @@ class SimpleMessageBackend(Backend):
         """The controller took the first point: the trajectory is accepted."""
         with self._lock:
             self._fault = None
+            self._stopping = None
         stream.started.set()
 
     def _abort_stream(self, why, code=None, only=None):
@@ -416,6 +426,9 @@ class SimpleMessageBackend(Backend):
         fault for robot_status until the next accepted trajectory."""
         with self._lock:
             s = self._stream
+            if s is None and only is None and self._stopping is not None:
+                s, self._stopping = self._stopping, None      # a STOP the controller never confirmed
+                self._stream = s
             if s is None or (only is not None and s is not only):
                 return
             self._freeze(self.clock())
