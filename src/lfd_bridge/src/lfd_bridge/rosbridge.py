@@ -48,6 +48,7 @@ from .web_access import TOKEN_COOKIE, AccessPolicy  # noqa: F401 - TOKEN_COOKIE 
 
 MiB = 1024 * 1024
 LEVELS = ("info", "warning", "error", "none")
+ADMIT_SECONDS = 10.0    # a handshake let in keeps its client place this long at most before its session
 
 
 @dataclass
@@ -745,6 +746,7 @@ class RosbridgeServer:
         self.rosapi = Rosapi(self, config.read_params) if config.rosapi else None
         self.http_handler = http_handler
         self.sessions = set()
+        self._admitted = {}              # connection -> clock time: handshakes let in, not yet sessions
         self._lock = threading.Lock()
         self._count = 0
         self._server = None
@@ -809,13 +811,21 @@ class RosbridgeServer:
             return http_response(426, "this is a rosbridge v2 WebSocket endpoint: connect with roslibjs, "
                                       "roslibpy or ROS# (ws://host:port)", extra={"Upgrade": "websocket"})
         with self._lock:
-            full = len(self.sessions) >= self.config.max_clients
+            # a handshake let in holds its place until its session starts, so that clients
+            # connecting at once never pass the limit (a handshake that never became a
+            # session gives its place back after ADMIT_SECONDS)
+            now = time.monotonic()
+            self._admitted = {c: t for c, t in self._admitted.items() if now - t < ADMIT_SECONDS}
+            full = len(self.sessions) + len(self._admitted) >= self.config.max_clients
+            if not full:
+                self._admitted[connection] = now
         if full:
             return http_response(503, f"the bridge serves at most {self.config.max_clients} clients")
         return None
 
     def _handler(self, ws):
         with self._lock:
+            self._admitted.pop(ws, None)
             if len(self.sessions) >= self.config.max_clients:
                 full = True
             else:
